@@ -1,0 +1,67 @@
+"""Compile CasADi Functions to C once and cache the shared library by a hash of its source.
+
+``compile_function(f)`` generates C for ``f`` (and everything it calls), compiles it with the
+system C compiler into ``$GAITOPT_CACHE`` (default ``~/.cache/gaitopt``) under a name derived from
+the SHA-256 of the source, the flags and the CasADi version, and returns ``casadi.external`` of it.
+A second call with the same Function finds the library and skips the compiler. Nothing in gaitopt
+requires a compiler: callers fall back only when they ask to (``required=False``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+from gaitopt.errors import GaitoptError
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("GAITOPT_CACHE")
+    path = Path(root) if root else Path.home() / ".cache" / "gaitopt"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def compiler() -> str | None:
+    """Path of the C compiler used (``$CC``, else gcc, else cc), or None."""
+    for cand in (os.environ.get("CC"), "gcc", "cc"):
+        if cand and shutil.which(cand):
+            return shutil.which(cand)
+    return None
+
+
+def compile_function(fun: ca.Function, *, flags: tuple[str, ...] = ("-O2",),
+                     directory: Path | None = None) -> ca.Function:
+    """Return a compiled copy of ``fun`` (same name, inputs, outputs and values)."""
+    cc = compiler()
+    if cc is None:
+        raise GaitoptError("no C compiler found (set $CC or install gcc) to compile "
+                           f"casadi Function {fun.name()!r}")
+    directory = Path(directory) if directory else cache_dir()
+    name = fun.name()
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        gen.add(fun)
+        gen.generate(tmp + os.sep)
+        source = Path(tmp, f"{name}.c").read_text()
+    key = hashlib.sha256("\0".join([source, " ".join(flags), ca.__version__]).encode())
+    lib = directory / f"{name}_{key.hexdigest()[:16]}.so"
+    if not lib.exists():
+        with tempfile.TemporaryDirectory() as tmp:
+            src = Path(tmp, f"{name}.c")
+            src.write_text(source)
+            out = Path(tmp, lib.name)
+            proc = subprocess.run([cc, "-shared", "-fPIC", *flags, str(src), "-o", str(out),
+                                   "-lm"], capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise GaitoptError(f"compiling {name} failed:\n{proc.stderr[-2000:]}")
+            partial = lib.with_name(lib.name + f".{os.getpid()}.part")
+            shutil.copyfile(out, partial)
+            os.replace(partial, lib)  # atomic: a concurrent reader never sees half a library
+    return ca.external(name, str(lib))

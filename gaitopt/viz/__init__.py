@@ -1,0 +1,1 @@
+"""Plots and animations. The core never imports this package."""

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitopt.errors import ConfigError, GaitoptError
+from gaitopt.library.io import LibraryFormatError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -74,6 +75,116 @@ def cmd_model_plot(args) -> int:
     return EXIT_OK
 
 
+# ---------------------------------------------------------------------------------- library
+class _Progress:
+    """One line per finished gait on stderr, with a bar: gait, speed, iterations, time."""
+
+    def __init__(self, stream=None, width=24):
+        self.stream = stream or sys.stderr
+        self.width = width
+        self.t0 = None
+
+    def __call__(self, e) -> None:
+        import time
+
+        if self.t0 is None:
+            self.t0 = time.perf_counter()
+        done = min(e.done, e.total)
+        filled = int(self.width * done / max(e.total, 1))
+        bar = "#" * filled + "." * (self.width - filled)
+        if e.kind == "retry":
+            line = f"       retry  v={e.speed:.3f} m/s: {e.status} after {e.iterations} it; " \
+                   f"{e.message}"
+        else:
+            mark = "ok" if e.accepted else "FAILED"
+            line = (f"[{bar}] {done:>2}/{e.total} v={e.speed:.3f} m/s slope={e.slope:+.3f} "
+                    f"{e.status:<10} {e.iterations:>4} it {e.wall_time_s:6.3f} s {mark}"
+                    + ("" if e.accepted else f"  ({e.message})"))
+        print(line, file=self.stream, flush=True)
+
+
+def _summary_table(gaits, failures) -> str:
+    rows = [f"{'speed m/s':>9} {'slope':>7} {'L m':>6} {'T s':>6} {'cost':>10} {'iter':>5} "
+            f"{'solve s':>8} {'dyn res':>8} {'periodic':>9}  status"]
+    items = [(g.speed_target, g.slope, g) for g in gaits] + \
+            [(f.speed_target, f.slope, f) for f in failures]
+    for v, sl, it in sorted(items, key=lambda x: (x[1], x[0])):
+        if hasattr(it, "domains"):
+            st = it.solve_stats
+            r = it.residuals
+            rows.append(f"{v:9.3f} {sl:7.3f} {it.step_length:6.3f} {it.step_duration:6.3f} "
+                        f"{it.objective:10.4g} {st.get('iterations', 0):5d} "
+                        f"{st.get('wall_time_s', 0.0):8.3f} {r.get('dynamics', float('nan')):8.1e} "
+                        f"{r.get('periodicity', float('nan')):9.1e}  {it.status}")
+        else:
+            rows.append(f"{v:9.3f} {sl:7.3f} {'-':>6} {'-':>6} {'-':>10} {it.iterations:5d} "
+                        f"{'-':>8} {'-':>8} {'-':>9}  FAILED {it.status}: {it.reason}")
+    return "\n".join(rows)
+
+
+DEFAULT_RUN = Path(__file__).resolve().parent.parent / "configs" / "runs" / "rabbit.yaml"
+
+
+def cmd_generate(args) -> int:
+    from gaitopt.library.generate import generate_library
+
+    run = args.run
+    if run is None:
+        run = DEFAULT_RUN
+        if not run.exists():
+            raise ConfigError.single(None, "run", "no run file given and the default "
+                                     f"{DEFAULT_RUN} is missing", allowed="a run file path")
+    output = args.output or Path("gait_library") / f"{Path(run).stem}.h5"
+    res = generate_library(run, output, overrides=args.set, progress=_Progress(),
+                           resume=not args.no_resume)
+    sw = res.sweep
+    print(_summary_table(sw.gaits, sw.failures))
+    print(f"wrote {res.path}: {len(sw.gaits)} gaits accepted, {len(sw.failures)} failed"
+          + (f", {res.resumed} reused from a checkpoint" if res.resumed else "")
+          + f" ({res.wall_time_s:.2f} s, NLP build {sw.build_time_s:.2f} s)")
+    return EXIT_OK if res.all_accepted else EXIT_FAILED
+
+
+def cmd_library_show(args) -> int:
+    from gaitopt.library.io import read_library
+
+    lib = read_library(args.file, allow_partial=args.partial)
+    a = lib.attrs
+    print(f"{args.file}: model {lib.model_name} (hash {lib.model_hash}), schema "
+          f"{a.get('schema_version')}, gaitopt {a.get('gaitopt_version')}, created "
+          f"{a.get('created_utc')}{'' if lib.complete else ', INCOMPLETE checkpoint'}")
+    print(_summary_table(lib.gaits, lib.failures))
+    return EXIT_OK
+
+
+def cmd_library_plot(args) -> int:
+    from gaitopt.library.io import read_library
+    from gaitopt.model import build_model, parse_model_spec
+    from gaitopt.config import parse_yaml
+    from gaitopt.viz.library_plot import plot_library
+
+    lib = read_library(args.file)
+    model = build_model(parse_model_spec(parse_yaml(lib.model_yaml, args.file), args.file))
+    speeds = None
+    if args.speeds:
+        speeds = [_float("--speeds", f"[{i}]", v) for i, v in enumerate(args.speeds.split(","))]
+    out = args.output or Path(args.file).with_suffix("")
+    paths = plot_library(model, lib, out, speeds=speeds)
+    for p in paths:
+        print(f"wrote {p}")
+    return EXIT_OK
+
+
+def cmd_library_export(args) -> int:
+    from gaitopt.library.io import export_mat, read_library
+
+    lib = read_library(args.file)
+    out = args.output or Path(args.file).with_suffix(".mat")
+    export_mat(out, lib)
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
 # -------------------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="gaitopt", description="HZD gaits for bipeds and human-exoskeleton systems")
@@ -90,6 +201,33 @@ def build_parser() -> argparse.ArgumentParser:
                       "pairs (others 0); metres and radians")
     plot.add_argument("-o", "--output", type=Path, default=Path("model.png"))
     plot.set_defaults(func=cmd_model_plot)
+
+    gen = sub.add_parser("generate", help="solve and check a gait library from a run file")
+    gen.add_argument("run", type=Path, nargs="?", help="run file (default: the shipped rabbit "
+                     "run, configs/runs/rabbit.yaml)")
+    gen.add_argument("-o", "--output", type=Path, help="HDF5 file (default: "
+                     "gait_library/<run>.h5)")
+    gen.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a run-file key, e.g. transcription.n_intervals=30")
+    gen.add_argument("--no-resume", action="store_true", help="ignore a checkpoint of an "
+                     "interrupted run")
+    gen.set_defaults(func=cmd_generate)
+
+    lib = sub.add_parser("library", help="inspect, plot or export a gait library")
+    lsub = lib.add_subparsers(dest="action", required=True, parser_class=_Parser)
+    ls = lsub.add_parser("show", help="list the gaits and failures")
+    ls.add_argument("file", type=Path)
+    ls.add_argument("--partial", action="store_true", help="also read a checkpoint")
+    ls.set_defaults(func=cmd_library_show)
+    lp = lsub.add_parser("plot", help="Bézier outputs, joints, torques, stick figures")
+    lp.add_argument("file", type=Path)
+    lp.add_argument("--speeds", help="comma-separated speeds to draw (default: all)")
+    lp.add_argument("-o", "--output", type=Path, help="file stem of the PNGs")
+    lp.set_defaults(func=cmd_library_plot)
+    le = lsub.add_parser("export-mat", help="MATLAB .mat file for FROST users")
+    le.add_argument("file", type=Path)
+    le.add_argument("-o", "--output", type=Path)
+    le.set_defaults(func=cmd_library_export)
     return p
 
 
@@ -99,6 +237,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except LibraryFormatError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except GaitoptError as exc:

@@ -118,6 +118,70 @@ class Model:
 
     # ------------------------------------------------------------------------- extra Functions
     @cached_property
+    def inverse_dynamics(self) -> ca.Function:
+        """tau(q, dq, ddq) = M(q) ddq + h(q, dq) (n_q,), by a planar recursive Newton-Euler pass.
+
+        O(n) and far cheaper to evaluate and differentiate than forming M and h: this is the
+        residual the implicit transcription uses. Forward pass: link angular velocity and
+        acceleration are sums of coordinate rates; frame-origin and COM accelerations follow
+        a_child = a_parent + alpha perp(r) - omega^2 r. Backward pass: each body needs
+        F = m (a_c - g_world) and N = I alpha; joint torques are the moments about each joint of
+        the wrenches of the subtree it carries."""
+        q, dq = self.q, self.dq
+        ddq = ca.SX.sym("ddq", self.n_q)
+        spec, kin = self.spec, self.kin
+        idx = {name: i for i, name in enumerate(self.coordinates)}
+        base = spec.base.link
+
+        def perp(r):
+            return ca.vertcat(-r[1], r[0])
+
+        omega, alpha, acc = {}, {}, {}
+        if spec.base.type == "floating":
+            omega[base], alpha[base] = dq[2], ddq[2]
+            acc[base] = ca.vertcat(ddq[0], ddq[1])
+        else:
+            omega[base], alpha[base] = dq[0], ddq[0]
+            acc[base] = ca.SX.zeros(2, 1)
+        for ln in spec.joint_links:
+            link = spec.links[ln]
+            p = link.parent
+            r = kin.frames[ln].origin - kin.frames[p].origin
+            acc[ln] = acc[p] + alpha[p] * perp(r) - omega[p] ** 2 * r
+            i = idx[link.joint.name]
+            omega[ln] = omega[p] + dq[i]
+            alpha[ln] = alpha[p] + ddq[i]
+        g_world = ca.vertcat(0.0, -self.gravity)
+        force, moment = {}, {}   # wrench the parent applies to the subtree, moment about origin
+        tau = [None] * self.n_q
+        for ln in reversed(list(spec.links)):
+            link = spec.links[ln]
+            o = kin.frames[ln].origin
+            bodies = [(link.mass.value, link.inertia.value, kin.coms[ln])]
+            bodies += [(pm.mass.value, 0.0, kin.points[pm.at]) for pm in link.point_masses.values()]
+            f = ca.SX.zeros(2, 1)
+            n = 0
+            for mass, inertia, c in bodies:
+                rc = c - o
+                ac = acc[ln] + alpha[ln] * perp(rc) - omega[ln] ** 2 * rc
+                F = mass * (ac - g_world)
+                f += F
+                n += inertia * alpha[ln] + cross2(rc, F)
+            for child in spec.joint_links:
+                if spec.links[child].parent == ln:
+                    rch = kin.frames[child].origin - o
+                    f += force[child]
+                    n += moment[child] + cross2(rch, force[child])
+            force[ln], moment[ln] = f, n
+            if ln != base:
+                tau[idx[link.joint.name]] = n
+        if spec.base.type == "floating":
+            tau[0], tau[1], tau[2] = force[base][0], force[base][1], moment[base]
+        else:
+            tau[0] = moment[base]
+        return ca.Function("ID", [q, dq, ddq], [ca.vertcat(*tau)], ["q", "dq", "ddq"], ["tau"])
+
+    @cached_property
     def coriolis(self) -> ca.Function:
         """C(q, dq), (n_q, n_q), from the Christoffel symbols of M:
         C_kj = sum_i 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) dq_i, so that dM/dt - 2C is

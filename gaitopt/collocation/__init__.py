@@ -1,0 +1,1 @@
+"""Transcription layer: the only place that creates NLP decision variables."""

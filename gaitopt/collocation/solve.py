@@ -1,0 +1,157 @@
+"""IPOPT through casadi ``nlpsol``: built once per NLP, with an explicit success rule.
+
+Two solver instances share one NLP: a cold one (IPOPT defaults) and a warm one that takes the
+neighbouring gait's primal and dual solution (``warm_start_init_point``, small ``mu_init`` and
+bound pushes) and gives up early (``warm_max_iter``): a warm step that does not converge quickly is
+cheaper to retry through an intermediate speed than to iterate on. Only ``SolveStatus.SUCCEEDED`` (IPOPT ``Solve_Succeeded``) is a success; everything
+else, ``Solved_To_Acceptable_Level`` included, is recorded as a failure with IPOPT's own status.
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from gaitopt.collocation.transcription import GaitNLP
+
+
+class SolveStatus(enum.Enum):
+    SUCCEEDED = "Solve_Succeeded"
+    ACCEPTABLE = "Solved_To_Acceptable_Level"
+    INFEASIBLE = "Infeasible_Problem_Detected"
+    MAX_ITER = "Maximum_Iterations_Exceeded"
+    RESTORATION_FAILED = "Restoration_Failed"
+    SEARCH_DIRECTION_TOO_SMALL = "Search_Direction_Becomes_Too_Small"
+    DIVERGING = "Diverging_Iterates"
+    ERROR_IN_STEP = "Error_In_Step_Computation"
+    INVALID_NUMBER = "Invalid_Number_Detected"
+    MAX_CPU_TIME = "Maximum_CpuTime_Exceeded"
+    TOO_FEW_DEGREES_OF_FREEDOM = "Not_Enough_Degrees_Of_Freedom"
+    USER_STOP = "User_Requested_Stop"
+    OTHER = "other"
+
+    @classmethod
+    def from_ipopt(cls, text: str) -> "SolveStatus":
+        for s in cls:
+            if s.value == text:
+                return s
+        return cls.OTHER
+
+    @property
+    def succeeded(self) -> bool:
+        """The success rule: IPOPT converged to the requested tolerance."""
+        return self is SolveStatus.SUCCEEDED
+
+
+@dataclass
+class SolveResult:
+    status: SolveStatus
+    ipopt_status: str
+    x: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    objective: float
+    iterations: int
+    wall_time_s: float
+    eval_time_s: float           # time IPOPT spent in casadi function evaluations
+    warm: bool
+    params: np.ndarray
+    max_violation: float
+    violations: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def succeeded(self) -> bool:
+        return self.status.succeeded
+
+    @property
+    def linear_algebra_time_s(self) -> float:
+        """IPOPT's own time (linear algebra and bookkeeping): wall time minus evaluation."""
+        return max(self.wall_time_s - self.eval_time_s, 0.0)
+
+    def stats(self) -> dict:
+        return {"ipopt_status": self.ipopt_status, "iterations": self.iterations,
+                "wall_time_s": self.wall_time_s, "eval_time_s": self.eval_time_s,
+                "warm_start": self.warm, "max_violation": self.max_violation}
+
+
+_EVAL_KEYS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad")
+
+
+class GaitSolver:
+    """Holds the IPOPT instances of one :class:`GaitNLP`; call :meth:`solve` many times."""
+
+    def __init__(self, nlp: GaitNLP, *, max_iter: int = 500, tol: float = 1e-8,
+                 constr_viol_tol: float = 1e-8, print_level: int = 0, mu_init_warm: float = 1e-4,
+                 warm_max_iter: int = 100):
+        self.nlp = nlp
+        self.max_iter = max_iter
+        base = {"ipopt.max_iter": max_iter, "ipopt.tol": tol,
+                "ipopt.constr_viol_tol": constr_viol_tol, "ipopt.print_level": print_level,
+                "print_time": False, "ipopt.sb": "yes", "ipopt.linear_solver": "mumps",
+                # measured on the rabbit problem: MUMPS' own scaling costs more than it saves
+                # (~28 vs ~48 ms per iteration, and more iterations from a cold start)
+                "ipopt.mumps_permuting_scaling": 0, "ipopt.mumps_scaling": 0}
+        self._base = base
+        self._warm_opts = dict(base, **{"ipopt.warm_start_init_point": "yes",
+                                        "ipopt.max_iter": min(warm_max_iter, max_iter),
+                                        "ipopt.mu_init": mu_init_warm,
+                                        "ipopt.warm_start_bound_push": 1e-9,
+                                        "ipopt.warm_start_bound_frac": 1e-9,
+                                        "ipopt.warm_start_slack_bound_push": 1e-9,
+                                        "ipopt.warm_start_slack_bound_frac": 1e-9,
+                                        "ipopt.warm_start_mult_bound_push": 1e-9})
+        t0 = time.perf_counter()
+        self._nlp_function = nlp.nlp_dict()
+        self._cold = None
+        self._warm = None
+        self.lbx, self.ubx = nlp.layout.lower(), nlp.layout.upper()
+        self.lbg, self.ubg = nlp.constraints.lower(), nlp.constraints.upper()
+        self._g_fun = None
+        self.build_time_s = time.perf_counter() - t0
+
+    def _instance(self, warm: bool):
+        attr = "_warm" if warm else "_cold"
+        if getattr(self, attr) is None:
+            t0 = time.perf_counter()
+            opts = self._warm_opts if warm else self._base
+            solver = ca.nlpsol(f"gait_{'warm' if warm else 'cold'}", "ipopt",
+                               self._nlp_function, opts)
+            setattr(self, attr, solver)
+            self.build_time_s += time.perf_counter() - t0
+        return getattr(self, attr)
+
+    def constraint_values(self, x, params) -> np.ndarray:
+        if self._g_fun is None:
+            d = self._nlp_function
+            self._g_fun = ca.Function("g", [d["x"], d["p"]], [d["g"]])
+        return np.asarray(self._g_fun(x, params)).reshape(-1)
+
+    def solve(self, params, x0, lam_x0=None, lam_g0=None) -> SolveResult:
+        """Solve at ``params`` = (v_target m/s, slope rad) from primal guess ``x0``; with
+        multipliers ``lam_x0``/``lam_g0`` the warm instance is used."""
+        warm = lam_x0 is not None and lam_g0 is not None
+        solver = self._instance(warm)
+        params = np.asarray(params, float)
+        args = dict(x0=x0, p=params, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        if warm:
+            args.update(lam_x0=lam_x0, lam_g0=lam_g0)
+        t0 = time.perf_counter()
+        sol = solver(**args)
+        wall = time.perf_counter() - t0
+        st = solver.stats()
+        eval_t = sum(st.get(f"t_wall_{k}", 0.0) for k in _EVAL_KEYS)
+        x = np.asarray(sol["x"]).reshape(-1)
+        g = np.asarray(sol["g"]).reshape(-1)
+        viol = np.maximum(np.maximum(self.lbg - g, g - self.ubg), 0.0)
+        ipopt_status = st.get("return_status", "unknown")
+        return SolveResult(
+            status=SolveStatus.from_ipopt(ipopt_status), ipopt_status=ipopt_status, x=x,
+            lam_x=np.asarray(sol["lam_x"]).reshape(-1), lam_g=np.asarray(sol["lam_g"]).reshape(-1),
+            objective=float(sol["f"]), iterations=int(st.get("iter_count", -1)),
+            wall_time_s=wall, eval_time_s=float(eval_t), warm=warm, params=params,
+            max_violation=float(viol.max(initial=0.0)),
+            violations={k: v for k, v in self.nlp.constraints.violations(g).items() if v > 1e-6})

@@ -1,0 +1,396 @@
+"""Direct collocation of a :class:`~gaitopt.collocation.problem.GaitProblem` into one NLP.
+
+Hermite-Simpson (separated form, the interior/midpoint nodes carry their own variables, as in
+FROST) or trapezoid, per domain, with implicit dynamics (ddq and lam are decision variables and
+``M ddq + h - B u - B_h v - A^T lam = 0``, ``A ddq + dA dq = 0`` are constraints) or explicit
+dynamics (ddq and lam from a symbolic solve of the KKT system). Impacts are implicit too: the
+post-impact velocity and the impulse are variables bound by eq. (7) of the HZD exoskeleton paper.
+
+Constraints (Appendix III of that paper): (a) defects, (b) dynamics and the linear output dynamics of eq. (23)-(24) at
+every node, (c) PHZD (y2 = dy2 = 0 at each domain start, so y2 stays zero along the domain), (d) periodicity through the resets,
+(e) one (alpha, beta) per domain and one v_d per gait, (f) admissibility (normal force margin,
+friction cone, centre of pressure inside a flat foot, free ground points above the ground), (g)
+guards at each domain's last node, transversal, (h) holonomic constraints (acceleration level at
+every node; positions and velocities come from the resets), (i) beta from the domain ends,
+(j) average speed equal to the target, step length and duration bounds, swing clearance, (k) swing
+retraction at touchdown, (l) the rigid-human option (human Bézier rows fixed at zero).
+
+The NLP is built once; the target speed (m/s) and the ground slope (rad) are its parameters
+``p = (v_target, slope)``.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from gaitopt.collocation.layout import Constraints, Layout
+from gaitopt.collocation.problem import GaitProblem
+
+
+def _ground_frame(slope):
+    """(tangent, normal) unit vectors of the ground line; slope is a float or SX."""
+    t = ca.vertcat(ca.cos(slope), ca.sin(slope))
+    n = ca.vertcat(-ca.sin(slope), ca.cos(slope))
+    return t, n
+
+
+class Grid:
+    """Node times of one domain, normalised to [0, 1]."""
+
+    def __init__(self, method: str, n_intervals: int):
+        self.method = method
+        self.n_intervals = n_intervals
+        self.n_nodes = 2 * n_intervals + 1 if method == "hermite_simpson" else n_intervals + 1
+        self.tau = np.linspace(0.0, 1.0, self.n_nodes)
+
+    def quadrature_weights(self) -> np.ndarray:
+        """w such that int_0^T f dt ~= T * sum_k w_k f_k."""
+        n = self.n_intervals
+        w = np.zeros(self.n_nodes)
+        if self.method == "hermite_simpson":
+            for i in range(n):
+                w[2 * i] += 1 / (6 * n)
+                w[2 * i + 1] += 4 / (6 * n)
+                w[2 * i + 2] += 1 / (6 * n)
+        else:
+            for i in range(n):
+                w[i] += 0.5 / n
+                w[i + 1] += 0.5 / n
+        return w
+
+    def mid_node(self) -> int:
+        return self.n_nodes // 2
+
+
+class GaitNLP:
+    """The transcribed NLP: named layout, constraints, objective and parameters.
+
+    Attributes: ``layout`` (decision vector), ``constraints`` (g with bounds), ``f`` (objective),
+    ``p`` (SX (2,): v_target m/s, slope rad), ``grids`` (one per domain), ``problem``.
+    """
+
+    def __init__(self, problem: GaitProblem, method: str = "hermite_simpson",
+                 dynamics: str = "implicit"):
+        if method not in ("hermite_simpson", "trapezoid"):
+            raise ValueError(f"unknown transcription {method!r}")
+        if dynamics not in ("implicit", "explicit"):
+            raise ValueError(f"unknown dynamics {dynamics!r}")
+        self.problem = problem
+        self.model = problem.model
+        self.method = method
+        self.dynamics = dynamics
+        self.layout = Layout()
+        self.constraints = Constraints()
+        self.p = ca.SX.sym("p", 2)
+        self.grids = [Grid(method, d.n_intervals) for d in problem.domains]
+        self._build()
+
+    # -------------------------------------------------------------------------- variables
+    def _bounds(self):
+        m = self.model
+        n = m.n_q
+        g = self.problem.gait
+        qlb, qub = np.full(n, -10.0), np.full(n, 10.0)
+        nb = len(m.spec.base.coordinates)
+        qlb[nb:], qub[nb:] = m.joint_limits[:, 0], m.joint_limits[:, 1]
+        if m.spec.base.type == "floating":
+            qlb[2], qub[2] = -np.pi, np.pi
+        else:
+            qlb[0], qub[0] = -np.pi, np.pi
+        dqb = np.full(n, g.velocity_bound)
+        for i, ln in enumerate(m.spec.joint_links):
+            vl = m.spec.links[ln].joint.velocity_limit
+            if vl is not None:
+                dqb[nb + i] = vl.value
+        ub_u = np.array([self._torque_limit(j) for j in m.robot_joints])
+        ub_v = np.array([self._torque_limit(j) for j in m.human_joints])
+        return qlb, qub, dqb, ub_u, ub_v
+
+    def _torque_limit(self, joint: str) -> float:
+        spec = self.model.spec
+        for ln in spec.joint_links:
+            j = spec.links[ln].joint
+            if j.name == joint and j.torque_limit is not None:
+                return j.torque_limit.value
+        return 1000.0
+
+    # ---------------------------------------------------------------------------- building
+    def _build(self) -> None:
+        prob, m, lay, G = self.problem, self.model, self.layout, self.constraints
+        gait = prob.gait
+        n = m.n_q
+        v_target, slope = self.p[0], self.p[1]
+        tvec, nvec = _ground_frame(slope)
+        qlb, qub, dqb, ub_u, ub_v = self._bounds()
+        human_free = gait.human_torque == "free" and m.n_h > 0
+        B = ca.DM(m.B)
+        Bh = ca.DM(m.B_human)
+        kin = m.kin
+        q_sym, dq_sym = m.q, m.dq
+
+        def point_fn(name):
+            return ca.Function(f"p_{name}", [q_sym], [kin.points[name]])
+
+        def vel_fn(name):
+            J = ca.jacobian(kin.points[name], q_sym)
+            return ca.Function(f"v_{name}", [q_sym, dq_sym], [J @ dq_sym])
+
+        self.vd = None
+        cost = 0
+        shift = ca.SX.zeros(2, 1)
+        total_T = 0
+        starts, ends = [], []
+        self._vars = []
+        for plan, grid in zip(prob.domains, self.grids):
+            d, outs, K, tag = plan.domain, plan.outputs, grid.n_nodes, f"d{plan.index}"
+            c = d.contact
+            T = lay.add(f"{tag}.T", 1, lb=plan.duration.min, ub=plan.duration.max,
+                        guess=max(plan.duration.min, min(plan.duration.max, 0.5)))
+            Q = lay.add(f"{tag}.q", (n, K), lb=qlb, ub=qub)
+            DQ = lay.add(f"{tag}.dq", (n, K), lb=-dqb, ub=dqb)
+            U = lay.add(f"{tag}.u", (m.n_u, K), lb=-ub_u, ub=ub_u) if m.n_u else ca.SX(0, K)
+            V = (lay.add(f"{tag}.v", (m.n_h, K), lb=-ub_v, ub=ub_v) if human_free
+                 else ca.SX.zeros(m.n_h, K))
+            alb = np.full((outs.n_y2, outs.degree + 1), -2 * np.pi)
+            aub = -alb
+            if gait.rigid_human:
+                for r, name in enumerate(outs.spec.positions):
+                    if name in m.human_joints:
+                        alb[r, :] = aub[r, :] = 0.0
+            ALPHA = lay.add(f"{tag}.alpha", (outs.n_y2, outs.degree + 1), lb=alb, ub=aub)
+            BETA = lay.add(f"{tag}.beta", 2, lb=-10.0, ub=10.0, guess=[-0.2, 0.2])
+            VD = None
+            if outs.y1 is not None:
+                if self.vd is None:
+                    self.vd = lay.add("v_d", 1, lb=0.0, ub=5.0, guess=0.5)
+                VD = self.vd
+            if self.dynamics == "implicit":
+                DDQ = lay.add(f"{tag}.ddq", (n, K), lb=-1000.0, ub=1000.0)
+                LAM = lay.add(f"{tag}.lam", (c.n_c, K), lb=-1e5, ub=1e5)
+            tau_all = B @ U + Bh @ V
+            A_f, dA_f = c.A, c.dA_dq
+            if self.dynamics == "explicit":
+                ddq_cols, lam_cols = [], []
+                for k in range(K):
+                    Mk = m.mass_matrix(Q[:, k])
+                    Ak = A_f(Q[:, k])
+                    Kk = ca.vertcat(ca.horzcat(Mk, -Ak.T), ca.horzcat(Ak, ca.SX.zeros(c.n_c,
+                                                                                     c.n_c)))
+                    rhs = ca.vertcat(tau_all[:, k] - m.bias(Q[:, k], DQ[:, k]),
+                                     -dA_f(Q[:, k], DQ[:, k]))
+                    sol = ca.solve(Kk, rhs)
+                    ddq_cols.append(sol[:n])
+                    lam_cols.append(sol[n:])
+                DDQ = ca.horzcat(*ddq_cols)
+                LAM = ca.horzcat(*lam_cols)
+            h = T / grid.n_intervals
+            # (a) defects
+            X = ca.vertcat(Q, DQ)
+            Fx = ca.vertcat(DQ, DDQ)
+            if grid.method == "hermite_simpson":
+                for i in range(grid.n_intervals):
+                    k0, km, k1 = 2 * i, 2 * i + 1, 2 * i + 2
+                    G.add(f"{tag}.defect_mid[{i}]", X[:, km] - 0.5 * (X[:, k0] + X[:, k1])
+                          - h / 8 * (Fx[:, k0] - Fx[:, k1]))
+                    G.add(f"{tag}.defect[{i}]", X[:, k1] - X[:, k0]
+                          - h / 6 * (Fx[:, k0] + 4 * Fx[:, km] + Fx[:, k1]))
+            else:
+                for i in range(grid.n_intervals):
+                    G.add(f"{tag}.defect[{i}]", X[:, i + 1] - X[:, i]
+                          - h / 2 * (Fx[:, i] + Fx[:, i + 1]))
+            # per node: dynamics, outputs, admissibility
+            theta = outs.theta
+            dtheta = outs.dtheta
+            ddtheta = outs.ddtheta
+            heights = {p: point_fn(p) for p in plan.free_points}
+            ddy2 = outs.ddy2
+            eps = gait.output_gain
+            kd, kp2 = 2.0 * eps, eps**2
+            for k in range(K):
+                qk, dqk, ddqk = Q[:, k], DQ[:, k], DDQ[:, k]
+                if self.dynamics == "implicit":
+                    G.add(f"{tag}.dynamics[{k}]", m.inverse_dynamics(qk, dqk, ddqk)
+                          - tau_all[:, k] - A_f(qk).T @ LAM[:, k])
+                    G.add(f"{tag}.holonomic[{k}]", A_f(qk) @ ddqk + dA_f(qk, dqk))
+                # (b) output dynamics eq. (24) at every node; (c) PHZD: y2 = dy2 = 0 at the start
+                if k == 0:
+                    G.add(f"{tag}.y2_start", outs.y2(qk, ALPHA, BETA))
+                    G.add(f"{tag}.dy2_start", outs.dy2(qk, dqk, ALPHA, BETA))
+                G.add(f"{tag}.y2_dynamics[{k}]", ddy2(qk, dqk, ddqk, ALPHA, BETA)
+                      + kd * outs.dy2(qk, dqk, ALPHA, BETA) + kp2 * outs.y2(qk, ALPHA, BETA))
+                if outs.y1 is not None:
+                    y1 = outs.y1(qk, dqk, VD)
+                    G.add(f"{tag}.y1_dynamics[{k}]", ddtheta(qk, dqk, ddqk)
+                          + plan.velocity_gain * y1)
+                G.add(f"{tag}.phase_rate[{k}]", dtheta(qk, dqk), lb=gait.min_phase_rate,
+                      ub=np.inf)
+                lam = LAM[:, k]
+                ix = c.row_names.index(f"{c.point}.x")
+                iy = c.row_names.index(f"{c.point}.y")
+                F = ca.vertcat(lam[ix], lam[iy])
+                Fn = ca.dot(nvec, F)
+                Ft = ca.dot(tvec, F)
+                mu = gait.friction_coefficient
+                G.add(f"{tag}.normal_force[{k}]", Fn, lb=gait.min_normal_force_N, ub=np.inf)
+                G.add(f"{tag}.friction[{k}]", ca.vertcat(mu * Fn - Ft, mu * Fn + Ft), lb=0.0,
+                      ub=np.inf)
+                if c.angle_link is not None:
+                    Mz = lam[c.row_names.index(f"{c.angle_link}.angle")]
+                    d_lo, d_hi = self._foot_extent(plan)
+                    G.add(f"{tag}.zmp[{k}]", ca.vertcat(Mz - d_lo * Fn, d_hi * Fn - Mz),
+                          lb=0.0, ub=np.inf)
+                for pname, pf in heights.items():
+                    if k == K - 1 and pname == d.guard.point:
+                        continue  # the guard sets it to zero
+                    G.add(f"{tag}.height_{pname}[{k}]", ca.dot(nvec, pf(qk)), lb=0.0,
+                          ub=np.inf)
+            # (i) beta from the domain ends
+            G.add(f"{tag}.beta_start", theta(Q[:, 0]) - BETA[0])
+            G.add(f"{tag}.beta_end", theta(Q[:, K - 1]) - BETA[1])
+            # (g) guard at the last node
+            qe, dqe = Q[:, K - 1], DQ[:, K - 1]
+            if d.guard.kind == "point_height":
+                gp = d.guard.point
+                G.add(f"{tag}.guard", ca.dot(nvec, point_fn(gp)(qe)))
+                G.add(f"{tag}.guard_transversal", ca.dot(nvec, vel_fn(gp)(qe, dqe)),
+                      lb=-np.inf, ub=-gait.impact_velocity_mps)
+            else:
+                lam_e = LAM[:, K - 1]
+                Fn_e = ca.dot(nvec, ca.vertcat(lam_e[ix], lam_e[iy]))
+                Mz_e = lam_e[c.row_names.index(f"{c.angle_link}.angle")]
+                dist = ca.dot(tvec, point_fn(d.guard.point)(qe) - point_fn(c.point)(qe))
+                G.add(f"{tag}.guard", dist * Fn_e - Mz_e)
+            # cost
+            w = grid.quadrature_weights()
+            for k in range(K):
+                if gait.cost == "torque_squared":
+                    val = ca.sumsqr(U[:, k]) + gait.human_weight * ca.sumsqr(V[:, k])
+                else:
+                    nb = len(m.spec.base.coordinates)
+                    pw = DQ[nb:, k] * tau_all[nb:, k]
+                    val = ca.sum1(ca.sqrt(pw**2 + 1e-4))
+                cost += T * w[k] * val
+            # reset (implicit impact), relabel, reframe
+            r = d.reset
+            dq_plus = dqe
+            if r.impact is not None:
+                ci = m.contacts[r.impact]
+                DQP = lay.add(f"{tag}.dq_plus", n, lb=-3 * dqb, ub=3 * dqb)
+                IMP = lay.add(f"{tag}.impulse", ci.n_c, lb=-1e4, ub=1e4)
+                G.add(f"{tag}.impact", m.mass_matrix(qe) @ (DQP - dqe) - ci.A(qe).T @ IMP)
+                G.add(f"{tag}.impact_contact", ci.A(qe) @ DQP)
+                dq_plus = DQP
+            q_plus = qe
+            if r.relabel:
+                q_plus, dq_plus = m.relabel(q_plus, dq_plus)
+            if r.reframe is not None:
+                shift += point_fn(r.reframe)(q_plus)
+                q_plus, dq_plus = m.reframe(r.reframe)(q_plus, dq_plus)
+            starts.append(X[:, 0])
+            ends.append(ca.vertcat(q_plus, dq_plus))
+            total_T += T
+            self._vars.append(dict(T=T, q=Q, dq=DQ, u=U, v=V, ddq=DDQ, lam=LAM))
+        # (d) continuity between domains and periodicity
+        nd = len(prob.domains)
+        for i in range(nd):
+            G.add(f"d{i}.reset_continuity", starts[(i + 1) % nd] - ends[i])
+        # (j) speed, step length and duration, clearance; (k) retraction
+        step = ca.dot(_ground_frame(0.0)[0], shift)
+        G.add("speed", step - v_target * total_T)
+        sl = prob.gait.step_length_m
+        G.add("step_length", step, lb=sl.min if sl else 0.0, ub=sl.max if sl else np.inf)
+        sd = prob.gait.step_duration_s
+        G.add("step_duration", total_T, lb=sd.min, ub=sd.max)
+        if prob.clearance is not None:
+            dom, pt, hc = prob.clearance
+            plan = next(p for p in prob.domains if p.name == dom)
+            Qd = self._vars[plan.index]["q"]
+            G.add("clearance", ca.dot(nvec, point_fn(pt)(Qd[:, self.grids[plan.index].mid_node()])),
+                  lb=hc, ub=np.inf)
+        if prob.gait.retraction:
+            last = self._vars[-1]
+            K = self.grids[-1].n_nodes
+            vsw = vel_fn(prob.swing_point)(last["q"][:, K - 1], last["dq"][:, K - 1])
+            G.add("retraction", ca.dot(tvec, vsw), lb=-np.inf, ub=0.0)
+        self.f = cost
+        self.step_length_expr = step
+        self.total_time_expr = total_T
+
+    def _foot_extent(self, plan) -> tuple[float, float]:
+        """Admissible centre-of-pressure offsets (m) along the sole from the contact point."""
+        m = self.model
+        d = plan.domain
+        c = d.contact
+        spec = m.spec
+        foot = c.angle_link
+        pts = spec.links[foot].points
+        ref = np.array(pts[c.point].value)
+        along = []
+        for name, pos in pts.items():
+            if name == c.point:
+                continue
+            along.append(float(np.dot(np.array(pos.value) - ref, [1.0, 0.0])))
+        toe = max(along) if along else 0.0
+        margin = self.problem.gait.zmp_margin_m
+        if d.guard.kind == "cop_reaches":
+            return 0.0, toe  # the guard ends the domain when the COP reaches the toe
+        return margin, toe - margin
+
+    # ----------------------------------------------------------------------------- queries
+    def nlp_dict(self) -> dict:
+        return {"x": self.layout.vector(), "f": self.f, "g": self.constraints.vector(),
+                "p": self.p}
+
+    @property
+    def n_x(self) -> int:
+        return self.layout.size
+
+    @property
+    def n_g(self) -> int:
+        return self.constraints.size
+
+
+def unpack_gait(nlp: GaitNLP, result) -> "Gait":
+    """Build a :class:`~gaitopt.library.gait.Gait` from a solve result (numpy only)."""
+    from gaitopt.library.gait import DomainTrajectory, Gait
+    from gaitopt.numeric import call
+
+    m = nlp.model
+    blocks = nlp.layout.unpack(result.x)
+    doms = []
+    for plan, grid in zip(nlp.problem.domains, nlp.grids):
+        tag = f"d{plan.index}"
+        T = blocks[f"{tag}.T"].item()
+        outs = plan.outputs
+        q, dq = blocks[f"{tag}.q"], blocks[f"{tag}.dq"]
+        K = grid.n_nodes
+        u = blocks.get(f"{tag}.u", np.zeros((m.n_u, K)))
+        v = blocks.get(f"{tag}.v", np.zeros((m.n_h, K)))
+        c = plan.domain.contact
+        if f"{tag}.ddq" in blocks:
+            ddq, lam = blocks[f"{tag}.ddq"], blocks[f"{tag}.lam"]
+        else:
+            tau = m.B @ u + m.B_human @ v
+            sols = [call(c.kkt, q[:, k], dq[:, k], tau[:, k]) for k in range(K)]
+            ddq = np.column_stack([s[0] for s in sols])
+            lam = np.column_stack([np.atleast_1d(s[1]) for s in sols])
+        doms.append(DomainTrajectory(
+            name=plan.name, contact=c.name, t=grid.tau * T, q=q, dq=dq, ddq=ddq, u=u, v=v,
+            lam=lam, lam_names=list(c.row_names),
+            alpha=blocks[f"{tag}.alpha"], beta=blocks[f"{tag}.beta"].reshape(-1),
+            outputs=list(outs.spec.positions),
+            velocity_output=plan.outputs.y1 is not None,
+            phase_point=outs.spec.hip_point, stance_point=outs.spec.stance_point,
+            dq_plus=blocks.get(f"{tag}.dq_plus", np.zeros((0, 1))).reshape(-1)
+            if f"{tag}.dq_plus" in blocks else None,
+            impulse=blocks[f"{tag}.impulse"].reshape(-1) if f"{tag}.impulse" in blocks
+            else None))
+    step = float(call(ca.Function("L", [nlp.layout.vector(), nlp.p], [nlp.step_length_expr]),
+                      result.x, result.params))
+    vd = blocks["v_d"].item() if "v_d" in blocks else float("nan")
+    return Gait(model_name=m.name, model_hash=m.hash, coordinates=list(m.coordinates),
+                speed_target=float(result.params[0]), slope=float(result.params[1]), v_d=vd,
+                domains=doms, step_length=step, objective=result.objective,
+                status=result.status.name, ipopt_status=result.ipopt_status,
+                solve_stats=result.stats(), x=result.x, lam_x=result.lam_x, lam_g=result.lam_g)

@@ -1,0 +1,1 @@
+"""HZD layer: Bézier polynomials, the state-based phase variable and virtual constraints."""

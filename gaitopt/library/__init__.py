@@ -1,0 +1,1 @@
+"""Gait libraries: gaits, sweeps (continuation), the HDF5 format, interpolation."""

@@ -1,0 +1,94 @@
+"""One periodic gait: per-domain trajectories and HZD parameters, with its solve record.
+
+Shapes (per domain, K nodes): ``t`` (K,) s from the domain start; ``q``, ``dq``, ``ddq``
+(n_q, K) in m, rad and their rates; ``u`` (n_u, K) and ``v`` (n_h, K) N*m; ``lam`` (n_c, K) N and
+N*m (the ground's force on the robot, rows named by ``lam_names``); ``alpha`` (n_y2, M + 1) rad;
+``beta`` (2,) m. One ``v_d`` (m/s) per gait (NaN when no domain has the velocity output).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class DomainTrajectory:
+    name: str
+    contact: str
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    lam: np.ndarray
+    lam_names: list[str]
+    alpha: np.ndarray
+    beta: np.ndarray
+    outputs: list[str]
+    velocity_output: bool
+    phase_point: str                      # theta = x(phase_point) - x(stance_point), m
+    stance_point: str | None
+    dq_plus: np.ndarray | None = None     # post-impact velocity of this domain's reset
+    impulse: np.ndarray | None = None
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    @property
+    def x_minus(self) -> np.ndarray:
+        return np.concatenate([self.q[:, -1], self.dq[:, -1]])
+
+    @property
+    def x_plus(self) -> np.ndarray:
+        return np.concatenate([self.q[:, 0], self.dq[:, 0]])
+
+
+@dataclass
+class Gait:
+    model_name: str
+    model_hash: str
+    coordinates: list[str]
+    speed_target: float               # m/s, the NLP parameter
+    slope: float                      # rad
+    v_d: float                        # m/s
+    domains: list[DomainTrajectory]
+    step_length: float                # m
+    objective: float
+    status: str                       # SolveStatus name
+    ipopt_status: str
+    solve_stats: dict = field(default_factory=dict)
+    residuals: dict = field(default_factory=dict)
+    accepted: bool = False
+    reason: str = ""
+    # raw solution, kept in memory for warm starts (not part of the file format)
+    x: np.ndarray | None = None
+    lam_x: np.ndarray | None = None
+    lam_g: np.ndarray | None = None
+
+    @property
+    def step_duration(self) -> float:
+        return float(sum(d.duration for d in self.domains))
+
+    @property
+    def speed(self) -> float:
+        """Average walking speed, step length / step duration (m/s)."""
+        return self.step_length / self.step_duration
+
+    @property
+    def x_minus(self) -> np.ndarray:
+        """State (q, dq) just before the step's last impact."""
+        return self.domains[-1].x_minus
+
+    @property
+    def x_plus(self) -> np.ndarray:
+        """State at the start of the step (after the previous impact)."""
+        return self.domains[0].x_plus
+
+    def summary(self) -> str:
+        return (f"v={self.speed_target:.3f} m/s slope={self.slope:.3f} rad "
+                f"L={self.step_length:.3f} m T={self.step_duration:.3f} s "
+                f"J={self.objective:.4g} {self.status}{'' if self.accepted else ' (rejected)'}")

@@ -1,0 +1,107 @@
+"""``generate_library``: run file -> checked gait library on disk (the CLI's main job).
+
+Checkpointing: after every finished gait the run writes ``<output>.partial`` (same format,
+``complete = false``) atomically. Started again with the same resolved config and model, the run
+reuses the gaits of the checkpoint instead of solving them again; the final file is written
+atomically and the checkpoint removed. A checkpoint of another config or model is set aside, not
+used.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from gaitopt.library.io import LibraryFile, LibraryFormatError, read_library, write_library
+from gaitopt.library.sweep import Event, Failure, LibraryBuilder, SweepResult
+from gaitopt.model import load_model
+from gaitopt.runconfig import load_run_config
+
+
+@dataclass
+class GenerateResult:
+    path: Path
+    sweep: SweepResult
+    resumed: int
+    wall_time_s: float
+
+    @property
+    def all_accepted(self) -> bool:
+        return not self.sweep.failures
+
+
+def checkpoint_path(output: Path) -> Path:
+    return output.with_name(output.name + ".partial")
+
+
+def generate_library(run_path, output, *, overrides: list[str] | None = None,
+                     progress: Callable[[Event], None] | None = None,
+                     resume: bool = True) -> GenerateResult:
+    """Solve the library described by ``run_path`` and write it to ``output`` (HDF5)."""
+    t0 = time.perf_counter()
+    run_path, output = Path(run_path), Path(output)
+    cfg = load_run_config(run_path, overrides)
+    model_path = cfg.model_path(run_path)
+    model = load_model(model_path)
+    model_yaml = Path(model_path).read_text()
+    config_json = cfg.to_json()
+    builder = LibraryBuilder(model, cfg, progress)
+    part = checkpoint_path(output)
+    done = []
+    if resume and part.exists():
+        try:
+            old = read_library(part, allow_partial=True)
+            if old.model_hash == model.hash and json.loads(old.config_json) == json.loads(
+                    config_json):
+                done = [g for g in old.gaits if g.accepted]
+                _restore_warm_start(builder, done)
+        except LibraryFormatError:
+            done = []
+    state = {"gaits": list(done), "failures": []}
+
+    def lib_file(complete: bool, gaits, failures) -> LibraryFile:
+        return LibraryFile(model_name=model.name, model_hash=model.hash, model_yaml=model_yaml,
+                           config_json=config_json, coordinates=list(model.coordinates),
+                           gaits=sorted(gaits, key=lambda g: (g.slope, g.speed_target)),
+                           failures=failures, complete=complete,
+                           attrs={"run_name": cfg.name, "transcription": cfg.transcription.method,
+                                  "n_intervals": cfg.transcription.n_intervals})
+
+    def on_gait(item):
+        if isinstance(item, Failure):
+            state["failures"].append(item)
+        else:
+            state["gaits"].append(item)
+        write_library(part, lib_file(False, state["gaits"], state["failures"]),
+                      base_type=model.spec.base.type)
+
+    result = builder.run(done=done, on_gait=on_gait)
+    write_library(output, lib_file(True, result.gaits, result.failures),
+                  base_type=model.spec.base.type)
+    if part.exists():
+        part.unlink()
+    return GenerateResult(output, result, len(done), time.perf_counter() - t0)
+
+
+def _restore_warm_start(builder: LibraryBuilder, gaits) -> None:
+    """Rebuild the primal vector of checkpointed gaits so chains can continue from them (the
+    duals are not stored: those warm starts use the primal point only)."""
+    nlp = builder.nlp
+    for g in gaits:
+        values = {}
+        for plan, d in zip(nlp.problem.domains, g.domains):
+            tag = f"d{plan.index}"
+            values.update({f"{tag}.T": d.duration, f"{tag}.q": d.q, f"{tag}.dq": d.dq,
+                           f"{tag}.alpha": d.alpha, f"{tag}.beta": d.beta})
+            for name, val in ((f"{tag}.u", d.u), (f"{tag}.v", d.v), (f"{tag}.ddq", d.ddq),
+                              (f"{tag}.lam", d.lam), (f"{tag}.dq_plus", d.dq_plus),
+                              (f"{tag}.impulse", d.impulse)):
+                if name in nlp.layout and val is not None:
+                    values[name] = val
+        if "v_d" in nlp.layout:
+            values["v_d"] = g.v_d
+        g.x = nlp.layout.pack(values)
+        g.lam_x = g.lam_g = None

@@ -1,0 +1,288 @@
+"""The gait-library HDF5 format (``docs/library_format.md``): writer, validating reader, MATLAB
+export.
+
+Writes are atomic: the file is written next to its destination under a temporary name, flushed,
+fsync'ed and renamed over it, so a crash leaves either the old file or the new one. A file whose
+``complete`` attribute is false (a checkpoint of an unfinished run) is refused unless the caller
+asks for partial files. Files of a newer schema, of another format, or that h5py cannot open are
+refused with a :class:`LibraryFormatError` naming the file and what is wrong.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from gaitopt import __version__
+from gaitopt.errors import GaitoptError
+from gaitopt.library.gait import DomainTrajectory, Gait
+from gaitopt.library.sweep import Failure
+
+FORMAT = "gaitopt-library"
+SCHEMA_VERSION = 1
+
+
+class LibraryFormatError(GaitoptError):
+    def __init__(self, path, message):
+        self.path = Path(path)
+        super().__init__(f"{path}: {message}")
+
+
+@dataclass
+class LibraryFile:
+    """Everything a library file holds, in memory."""
+
+    model_name: str
+    model_hash: str
+    model_yaml: str
+    config_json: str
+    coordinates: list[str]
+    gaits: list[Gait]
+    failures: list[Failure] = field(default_factory=list)
+    complete: bool = True
+    attrs: dict = field(default_factory=dict)
+    verification: dict | None = None
+
+
+_ARRAYS = {  # name: (axes, units)
+    "t": (["node"], "s"),
+    "q": (["coordinate", "node"], "row_units"),
+    "dq": (["coordinate", "node"], "row_units/s"),
+    "ddq": (["coordinate", "node"], "row_units/s^2"),
+    "u": (["robot_input", "node"], "N*m"),
+    "v": (["human_input", "node"], "N*m"),
+    "lam": (["contact_row", "node"], "N or N*m (see lam_names)"),
+    "alpha": (["output", "bezier_coefficient"], "rad"),
+    "beta": (["end"], "m"),
+}
+
+
+def _row_units(coordinates, spec_base_type):
+    n_pos = 2 if spec_base_type == "floating" else 0
+    return ["m"] * n_pos + ["rad"] * (len(coordinates) - n_pos)
+
+
+def _write_gait(grp, g: Gait) -> None:
+    a = grp.attrs
+    a["speed_target_mps"] = g.speed_target
+    a["slope_rad"] = g.slope
+    a["v_d_mps"] = g.v_d
+    a["step_length_m"] = g.step_length
+    a["step_duration_s"] = g.step_duration
+    a["speed_mps"] = g.speed
+    a["objective"] = g.objective
+    a["status"] = g.status
+    a["ipopt_status"] = g.ipopt_status
+    a["accepted"] = bool(g.accepted)
+    a["reason"] = g.reason
+    st = grp.create_group("solve_stats")
+    for k, v in g.solve_stats.items():
+        st.attrs[k] = v
+    res = grp.create_group("residuals")
+    for k, v in g.residuals.items():
+        res.attrs[k] = float(v)
+    doms = grp.create_group("domains")
+    for j, d in enumerate(g.domains):
+        dg = doms.create_group(str(j))
+        dg.attrs["name"] = d.name
+        dg.attrs["contact"] = d.contact
+        dg.attrs["outputs"] = json.dumps(d.outputs)
+        dg.attrs["lam_names"] = json.dumps(d.lam_names)
+        dg.attrs["velocity_output"] = bool(d.velocity_output)
+        dg.attrs["phase_point"] = d.phase_point
+        dg.attrs["stance_point"] = d.stance_point or ""
+        dg.attrs["duration_s"] = d.duration
+        for name, (axes, units) in _ARRAYS.items():
+            ds = dg.create_dataset(name, data=np.asarray(getattr(d, name), dtype=np.float64))
+            ds.attrs["axes"] = json.dumps(axes)
+            ds.attrs["units"] = units
+        for name in ("dq_plus", "impulse"):
+            val = getattr(d, name)
+            if val is not None:
+                ds = dg.create_dataset(name, data=np.asarray(val, dtype=np.float64))
+                ds.attrs["units"] = "row_units/s" if name == "dq_plus" else "N*s or N*m*s"
+
+
+def write_library(path, lib: LibraryFile, *, base_type: str = "floating") -> Path:
+    """Write ``lib`` to ``path`` atomically. Returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with h5py.File(tmp, "w") as f:
+            a = f.attrs
+            a["format"] = FORMAT
+            a["schema_version"] = SCHEMA_VERSION
+            a["gaitopt_version"] = __version__
+            a["created_utc"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+            a["complete"] = bool(lib.complete)
+            a["model_name"] = lib.model_name
+            a["model_hash"] = lib.model_hash
+            a["coordinates"] = json.dumps(lib.coordinates)
+            a["row_units"] = json.dumps(_row_units(lib.coordinates, base_type))
+            a["n_gaits"] = len(lib.gaits)
+            a["n_failures"] = len(lib.failures)
+            for k, v in lib.attrs.items():
+                a[k] = v
+            f.create_dataset("model_yaml", data=lib.model_yaml, dtype=h5py.string_dtype())
+            f.create_dataset("config_json", data=lib.config_json, dtype=h5py.string_dtype())
+            gg = f.create_group("gaits")
+            for i, g in enumerate(lib.gaits):
+                _write_gait(gg.create_group(str(i)), g)
+            fg = f.create_group("failures")
+            for i, fl in enumerate(lib.failures):
+                grp = fg.create_group(str(i))
+                for k, v in fl.__dict__.items():
+                    grp.attrs[k] = v
+            if lib.verification is not None:
+                _write_verification(f.create_group("verification"), lib.verification)
+            f.flush()
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def _write_verification(grp, ver: dict) -> None:
+    for k, v in ver.items():
+        if isinstance(v, dict):
+            _write_verification(grp.create_group(k), v)
+        elif isinstance(v, np.ndarray):
+            grp.create_dataset(k, data=v)
+        else:
+            grp.attrs[k] = v
+
+
+def _read_verification(grp) -> dict:
+    out = {k: v for k, v in grp.attrs.items()}
+    for k, v in grp.items():
+        out[k] = _read_verification(v) if isinstance(v, h5py.Group) else v[()]
+    return out
+
+
+def _attr(obj, key, path):
+    if key not in obj.attrs:
+        raise LibraryFormatError(path, f"missing attribute {key!r} in {obj.name}")
+    v = obj.attrs[key]
+    return v.decode() if isinstance(v, bytes) else v
+
+
+def _read_gait(grp, path, model_name, model_hash, coords) -> Gait:
+    doms = []
+    if "domains" not in grp:
+        raise LibraryFormatError(path, f"{grp.name} has no domains")
+    for j in sorted(grp["domains"], key=int):
+        dg = grp["domains"][j]
+        arrays = {}
+        for name in _ARRAYS:
+            if name not in dg:
+                raise LibraryFormatError(path, f"{dg.name} has no dataset {name!r}")
+            arrays[name] = dg[name][()]
+        extra = {n: (dg[n][()] if n in dg else None) for n in ("dq_plus", "impulse")}
+        doms.append(DomainTrajectory(
+            name=_attr(dg, "name", path), contact=_attr(dg, "contact", path),
+            lam_names=json.loads(_attr(dg, "lam_names", path)),
+            outputs=json.loads(_attr(dg, "outputs", path)),
+            velocity_output=bool(_attr(dg, "velocity_output", path)),
+            phase_point=_attr(dg, "phase_point", path),
+            stance_point=_attr(dg, "stance_point", path) or None, **arrays, **extra))
+    a = grp.attrs
+    g = Gait(model_name=model_name, model_hash=model_hash, coordinates=coords,
+             speed_target=float(_attr(grp, "speed_target_mps", path)),
+             slope=float(_attr(grp, "slope_rad", path)), v_d=float(_attr(grp, "v_d_mps", path)),
+             domains=doms, step_length=float(_attr(grp, "step_length_m", path)),
+             objective=float(_attr(grp, "objective", path)), status=str(_attr(grp, "status", path)),
+             ipopt_status=str(_attr(grp, "ipopt_status", path)),
+             solve_stats={k: (v.item() if hasattr(v, "item") else v)
+                          for k, v in grp["solve_stats"].attrs.items()},
+             residuals={k: float(v) for k, v in grp["residuals"].attrs.items()},
+             accepted=bool(a["accepted"]), reason=str(_attr(grp, "reason", path)))
+    return g
+
+
+def read_library(path, *, allow_partial: bool = False) -> LibraryFile:
+    """Read and validate a library file; refuse what is not understood."""
+    path = Path(path)
+    if not path.exists():
+        raise LibraryFormatError(path, "file not found")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise LibraryFormatError(path, f"not a readable HDF5 file (truncated or corrupt?): "
+                                 f"{exc}") from None
+    with f:
+        fmt = f.attrs.get("format")
+        fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
+        if fmt != FORMAT:
+            raise LibraryFormatError(path, f"format is {fmt!r}, expected {FORMAT!r}")
+        version = int(_attr(f, "schema_version", path))
+        if version > SCHEMA_VERSION:
+            raise LibraryFormatError(path, f"schema version {version} is newer than this "
+                                     f"gaitopt understands ({SCHEMA_VERSION}); upgrade gaitopt")
+        if version < 1:
+            raise LibraryFormatError(path, f"invalid schema version {version}")
+        complete = bool(_attr(f, "complete", path))
+        if not complete and not allow_partial:
+            raise LibraryFormatError(path, "the file is a checkpoint of an unfinished run "
+                                     "(complete = false); resume the run to finish it")
+        for key in ("model_yaml", "config_json", "gaits", "failures"):
+            if key not in f:
+                raise LibraryFormatError(path, f"missing {key!r}")
+        name = str(_attr(f, "model_name", path))
+        mhash = str(_attr(f, "model_hash", path))
+        coords = json.loads(_attr(f, "coordinates", path))
+        n_gaits = int(_attr(f, "n_gaits", path))
+        if len(f["gaits"]) != n_gaits:
+            raise LibraryFormatError(path, f"n_gaits says {n_gaits} but {len(f['gaits'])} "
+                                     "gait groups are present")
+        try:
+            gaits = [_read_gait(f["gaits"][k], path, name, mhash, coords)
+                     for k in sorted(f["gaits"], key=int)]
+        except (KeyError, ValueError) as exc:
+            raise LibraryFormatError(path, f"malformed gait group: {exc}") from None
+        failures = []
+        for k in sorted(f["failures"], key=int):
+            at = f["failures"][k].attrs
+            failures.append(Failure(**{key: (v.decode() if isinstance(v, bytes) else
+                                             (v.item() if hasattr(v, "item") else v))
+                                       for key, v in at.items()}))
+        model_yaml = f["model_yaml"][()].decode() if isinstance(f["model_yaml"][()], bytes) \
+            else str(f["model_yaml"][()])
+        config_json = f["config_json"][()].decode() if isinstance(f["config_json"][()], bytes) \
+            else str(f["config_json"][()])
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        ver = _read_verification(f["verification"]) if "verification" in f else None
+    return LibraryFile(model_name=name, model_hash=mhash, model_yaml=model_yaml,
+                       config_json=config_json, coordinates=coords, gaits=gaits,
+                       failures=failures, complete=complete, attrs=attrs, verification=ver)
+
+
+def export_mat(path, lib: LibraryFile) -> Path:
+    """Write the library as a MATLAB .mat file (one struct per gait, FROST-friendly names)."""
+    from scipy.io import savemat
+
+    gaits = []
+    for g in lib.gaits:
+        gaits.append({
+            "speed_target": g.speed_target, "slope": g.slope, "v_d": g.v_d,
+            "step_length": g.step_length, "step_duration": g.step_duration,
+            "objective": g.objective, "status": g.status,
+            "domains": [{"name": d.name, "t": d.t, "q": d.q, "dq": d.dq, "ddq": d.ddq,
+                         "u": d.u, "v": d.v, "lambda": d.lam, "alpha": d.alpha, "beta": d.beta,
+                         "outputs": np.array(d.outputs, dtype=object)} for d in g.domains]})
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.mat")
+    savemat(tmp, {"model_name": lib.model_name, "model_hash": lib.model_hash,
+                  "coordinates": np.array(lib.coordinates, dtype=object),
+                  "gaits": np.array(gaits, dtype=object)}, do_compression=True)
+    os.replace(tmp, path)
+    return path

@@ -1,0 +1,200 @@
+"""Gait libraries by warm-started continuation over speeds (and slopes).
+
+The NLP is built once. One seed gait is solved from the task-space initial guess at the seed speed;
+from it two independent *chains* walk up and down the speed list, each gait warm-started from its
+neighbour (primal and dual). When a step fails, intermediate speeds are tried (bisection, up to
+``max_retries`` levels) before the speed is given up; a given-up speed is recorded as a failure
+with IPOPT's status and the chain continues from its last good gait. Further slopes are reached by
+continuation in slope from the seed gait. Every solved gait is re-checked without the solver
+(:mod:`gaitopt.verify.checks`) and enters the library only if the solver succeeded *and* the checks
+pass.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from gaitopt.collocation.problem import GaitProblem
+from gaitopt.collocation.seed import seed_guess
+from gaitopt.collocation.solve import GaitSolver
+from gaitopt.collocation.transcription import GaitNLP, unpack_gait
+from gaitopt.library.gait import Gait
+from gaitopt.verify.checks import CheckLimits, GaitChecker
+
+
+@dataclass
+class Failure:
+    speed_target: float
+    slope: float
+    status: str
+    ipopt_status: str
+    reason: str
+    iterations: int = 0
+
+
+@dataclass
+class Event:
+    """Progress report of one solve (for progress bars)."""
+
+    kind: str            # "gait", "retry", "failure"
+    speed: float
+    slope: float
+    status: str
+    iterations: int
+    wall_time_s: float
+    accepted: bool
+    done: int
+    total: int
+    message: str = ""
+
+
+@dataclass
+class SweepResult:
+    gaits: list[Gait] = field(default_factory=list)
+    failures: list[Failure] = field(default_factory=list)
+    build_time_s: float = 0.0
+    wall_time_s: float = 0.0
+
+
+class LibraryBuilder:
+    """Builds the NLP, solver and checker once for (model, run config)."""
+
+    def __init__(self, model, cfg, progress: Callable[[Event], None] | None = None):
+        t0 = time.perf_counter()
+        self.model = model
+        self.cfg = cfg
+        self.problem = GaitProblem(model, cfg)
+        tr = cfg.transcription
+        self.nlp = GaitNLP(self.problem, tr.method, tr.dynamics)
+        s = cfg.solver
+        self.solver = GaitSolver(self.nlp, max_iter=s.max_iter, tol=s.tol,
+                                 constr_viol_tol=s.constr_viol_tol, print_level=s.print_level,
+                                 mu_init_warm=s.mu_init_warm, warm_max_iter=s.warm_max_iter)
+        self.checker = GaitChecker(model, CheckLimits.from_config(cfg), tr.method,
+                                   self.problem.ground_points)
+        self.progress = progress or (lambda e: None)
+        self.build_time_s = time.perf_counter() - t0
+        self._done = 0
+        self._total = 0
+
+    # ---------------------------------------------------------------------------- one gait
+    def solve(self, speed: float, slope: float, warm: Gait | None = None) -> Gait:
+        """Solve one gait and check it. ``warm``: a neighbouring gait to start from."""
+        if warm is None:
+            x0 = seed_guess(self.nlp, speed, slope)
+            res = self.solver.solve([speed, slope], x0)
+        elif self.cfg.solver.warm_start and warm.lam_x is not None:
+            res = self.solver.solve([speed, slope], warm.x, warm.lam_x, warm.lam_g)
+        else:
+            res = self.solver.solve([speed, slope], warm.x)
+        gait = unpack_gait(self.nlp, res)
+        if res.succeeded:
+            gait.residuals = self.checker.check(gait)
+            gait.accepted, gait.reason = self.checker.accept(gait.residuals)
+        else:
+            gait.accepted = False
+            gait.reason = f"IPOPT: {res.ipopt_status}"
+        return gait
+
+    def _report(self, kind, gait, message=""):
+        st = gait.solve_stats
+        self.progress(Event(kind, gait.speed_target, gait.slope, gait.status,
+                            st.get("iterations", 0), st.get("wall_time_s", 0.0), gait.accepted,
+                            self._done, self._total, message or gait.reason))
+
+    def _step(self, speed, slope, warm: Gait | None, depth: int) -> Gait:
+        """Solve at ``speed`` from ``warm``; on failure bisect towards it."""
+        gait = self.solve(speed, slope, warm)
+        if gait.accepted or warm is None or depth >= self.cfg.library.max_retries:
+            return gait
+        mid = 0.5 * (warm.speed_target + speed) if warm.slope == slope else speed
+        mid_slope = slope if warm.slope == slope else 0.5 * (warm.slope + slope)
+        self._report("retry", gait, f"retrying through v={mid:.4g} m/s, slope={mid_slope:.4g}")
+        between = self._step(mid, mid_slope, warm, depth + 1)
+        if not between.accepted:
+            return gait
+        return self._step(speed, slope, between, depth + 1)
+
+    def chain(self, speeds: list[float], slope: float, start: Gait,
+              callback: Callable | None = None) -> tuple[list[Gait], list[Failure]]:
+        """Continuation from ``start`` through ``speeds`` (in order): an independent task."""
+        callback = callback or (lambda g: None)
+        gaits, failures = [], []
+        last = start
+        for v in speeds:
+            g = self._step(v, slope, last, 0)
+            self._done += 1
+            if g.accepted:
+                gaits.append(g)
+                last = g
+                callback(g)
+                self._report("gait", g)
+            else:
+                failures.append(_failure(g))
+                callback(failures[-1])
+                self._report("failure", g)
+        return gaits, failures
+
+    # ---------------------------------------------------------------------------- library
+    def run(self, done: list[Gait] | None = None,
+            on_gait: Callable[[Gait | Failure], None] | None = None) -> SweepResult:
+        """Solve the whole library. ``done``: gaits already solved (a resumed run) are reused,
+        not solved again. ``on_gait`` is called after every accepted gait or failure (used to
+        checkpoint)."""
+        t0 = time.perf_counter()
+        lib = self.cfg.library
+        speeds = list(lib.speeds_mps)
+        slopes = list(lib.slopes_rad) if lib.slopes_rad is not None else [self.model.slope]
+        seed_v = lib.seed_speed_mps if lib.seed_speed_mps is not None else speeds[0]
+        have = {(round(g.speed_target, 12), round(g.slope, 12)): g for g in (done or [])}
+        self._total = len(speeds) * len(slopes)
+        self._done = 0
+        result = SweepResult(build_time_s=self.build_time_s)
+        callback = on_gait or (lambda g: None)
+        previous_seed = None
+        for slope in slopes:
+            key = (round(seed_v, 12), round(slope, 12))
+            if key in have:
+                seed = have[key]
+            else:
+                seed = self._step(seed_v, slope, previous_seed, 0)
+                callback(seed if seed.accepted else _failure(seed))
+            self._done += 1
+            self._report("gait" if seed.accepted else "failure", seed)
+            if not seed.accepted:
+                result.failures.append(_failure(seed))
+                for v in speeds:
+                    if v != seed_v:
+                        result.failures.append(Failure(v, slope, "NOT_ATTEMPTED", "",
+                                                       "no seed gait at this slope"))
+                        self._done += 1
+                continue
+            result.gaits.append(seed)
+            previous_seed = seed
+            up = [v for v in speeds if v > seed_v]
+            down = [v for v in reversed(speeds) if v < seed_v]
+            for part in (up, down):
+                todo = [v for v in part if (round(v, 12), round(slope, 12)) not in have]
+                reused = [have[(round(v, 12), round(slope, 12))] for v in part
+                          if (round(v, 12), round(slope, 12)) in have]
+                result.gaits.extend(reused)
+                self._done += len(reused)
+                start = seed
+                if reused:  # continue from the furthest finished gait of this chain
+                    start = max(reused, key=lambda g: abs(g.speed_target - seed_v))
+                gaits, fails = self.chain(todo, slope, start, callback)
+                result.gaits.extend(gaits)
+                result.failures.extend(fails)
+        result.gaits.sort(key=lambda g: (g.slope, g.speed_target))
+        result.wall_time_s = time.perf_counter() - t0
+        return result
+
+
+def _failure(g: Gait) -> Failure:
+    return Failure(g.speed_target, g.slope, g.status, g.ipopt_status, g.reason,
+                   int(g.solve_stats.get("iterations", 0)))

@@ -1,0 +1,198 @@
+"""Run files (``configs/runs/*.yaml``): what gait library to make, how, and how to check it.
+
+Loaded strictly (unknown keys, wrong types and out-of-range values are errors naming the file and
+the key). ``--set key=value`` overrides (dotted keys, YAML-typed values) are applied before
+validation, and the resolved config is stored with every result.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from gaitopt.config import load_yaml, validate
+from gaitopt.errors import ConfigError
+
+RUN_FORMAT = "gaitopt-run/1"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Range(_Strict):
+    min: float
+    max: float
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "Range":
+        if self.min > self.max:
+            raise ValueError(f"min ({self.min}) must not exceed max ({self.max})")
+        return self
+
+
+class Outputs(_Strict):
+    """Virtual constraints of a domain. ``positions``: coordinate names or ``<link>.angle``, or
+    ``actuated_joints`` (the joints that carry robot or human inputs)."""
+
+    positions: list[str] | Literal["actuated_joints"] = "actuated_joints"
+    velocity: bool = Field(False, description="add the relative-degree-one hip-velocity output "
+                           "y1 = dtheta/dt - v_d (fully actuated domains)")
+    velocity_gain: float = Field(10.0, gt=0, description="kbar_p of dy1/dt = -kbar_p y1 (1/s), "
+                                 "eq. (23)")
+
+
+class DomainOptions(_Strict):
+    outputs: Outputs | None = None
+    n_intervals: int | None = Field(None, ge=2, le=200)
+    duration_s: Range | None = None
+    time_fraction: float | None = Field(None, gt=0, lt=1, description="share of the step "
+                                        "duration used by the initial guess")
+
+
+class Clearance(_Strict):
+    point: str | None = Field(None, description="default: the last domain's guard point")
+    domain: str | None = Field(None, description="default: the last domain")
+    height_m: float = Field(0.05, ge=0)
+
+
+class Gait(_Strict):
+    bezier_degree: int = Field(5, ge=1, le=12)
+    hip_point: str = "hip"
+    outputs: Outputs = Outputs()
+    domains: dict[str, DomainOptions] = Field(default_factory=dict)
+    cost: Literal["torque_squared", "cost_of_transport"] = "torque_squared"
+    human_weight: float = Field(1.0, ge=0, description="weight of human torques in the cost")
+    human_torque: Literal["free", "zero"] = Field("free", description="zero: the exoskeleton "
+                                                  "supplies all joint torque (passive user)")
+    rigid_human: bool = Field(False, description="hold human joints at zero (torso upright "
+                              "relative to the exoskeleton, arms down), Appendix III (l)")
+    step_duration_s: Range = Range(min=0.2, max=3.0)
+    step_length_m: Range | None = None
+    clearance: Clearance | None = Clearance()
+    retraction: bool = Field(True, description="swing foot moves backwards at touchdown, "
+                             "Appendix III (k)")
+    impact_velocity_mps: float = Field(0.01, ge=0, description="swing point descends at least "
+                                       "this fast at touchdown (guard transversality)")
+    friction_coefficient: float = Field(0.7, gt=0)
+    min_normal_force_N: float = Field(1.0, ge=0)
+    zmp_margin_m: float = Field(0.02, ge=0)
+    output_gain: float = Field(10.0, gt=0, description="epsilon of the output dynamics imposed "
+                               "at every node, d2y2 + 2 eps dy2 + eps^2 y2 = 0 (eq. (24) with "
+                               "k_d = 2 eps, 2 k_p = eps^2), 1/s")
+    min_phase_rate: float = Field(0.01, ge=0, description="dtheta/dt >= this (m/s): the phase "
+                                  "variable increases monotonically")
+    velocity_bound: float = Field(15.0, gt=0, description="|dq| bound where the model gives none")
+    seed_hip_height_m: float | None = Field(None, gt=0, description="hip height of the initial "
+                                            "guess (default: 0.92 x standing hip height)")
+
+
+class Transcription(_Strict):
+    method: Literal["hermite_simpson", "trapezoid"] = "hermite_simpson"
+    n_intervals: int = Field(25, ge=2, le=400)
+    dynamics: Literal["implicit", "explicit"] = "implicit"
+
+
+class Solver(_Strict):
+    max_iter: int = Field(500, ge=1)
+    tol: float = Field(1e-8, gt=0)
+    constr_viol_tol: float = Field(1e-8, gt=0)
+    print_level: int = Field(0, ge=0, le=12)
+    warm_start: bool = True
+    mu_init_warm: float = Field(1e-4, gt=0, description="barrier parameter a warm start "
+                                "begins with")
+    warm_max_iter: int = Field(100, ge=1, description="iterations a warm-started solve may take "
+                               "before the sweep retries through an intermediate speed")
+
+
+class Library(_Strict):
+    speeds_mps: list[float] = Field(min_length=1)
+    slopes_rad: list[float] | None = Field(None, description="default: the model's slope")
+    seed_speed_mps: float | None = Field(None, description="speed solved from the initial "
+                                         "guess (default: the first speed)")
+    max_retries: int = Field(3, ge=0, le=10, description="intermediate speeds tried before a "
+                             "speed is given up")
+
+    @model_validator(mode="after")
+    def _speeds(self) -> "Library":
+        if any(v <= 0 for v in self.speeds_mps):
+            raise ValueError("speeds must be positive (m/s)")
+        if sorted(self.speeds_mps) != list(self.speeds_mps) or \
+                len(set(self.speeds_mps)) != len(self.speeds_mps):
+            raise ValueError("speeds must be strictly increasing")
+        if self.seed_speed_mps is not None and self.seed_speed_mps not in self.speeds_mps:
+            raise ValueError("seed_speed_mps must be one of speeds_mps")
+        return self
+
+
+class Checks(_Strict):
+    """Solver-independent acceptance tolerances."""
+
+    fine_factor: int = Field(4, ge=2, le=50, description="sub-steps per interval of the fine "
+                             "re-integration")
+    dynamics_tol: float = Field(2e-3, gt=0, description="max state error of re-integrating each "
+                                "interval, relative to the state's range")
+    periodicity_tol: float = Field(1e-6, gt=0)
+    guard_tol: float = Field(1e-6, gt=0)
+    outputs_tol: float = Field(1e-3, gt=0, description="max |y2| (rad) at the nodes: the "
+                               "virtual constraints hold to collocation accuracy")
+    outputs_rate_tol: float = Field(3e-2, gt=0, description="max |dy2| (rad/s) at the nodes")
+    contact_tol: float = Field(2e-3, gt=0, description="worst normal-force, friction or "
+                               "centre-of-pressure violation on the fine grid, as a fraction of "
+                               "the body weight")
+    clearance_tol: float = Field(1e-3, gt=0, description="m, on the fine grid")
+
+
+class RunConfig(_Strict):
+    format: Literal["gaitopt-run/1"]
+    name: str
+    model: str = Field(description="model file, relative to the run file")
+    gait: Gait = Gait()
+    transcription: Transcription = Transcription()
+    solver: Solver = Solver()
+    library: Library
+    checks: Checks = Checks()
+
+    def model_path(self, run_path: Path | None) -> Path:
+        p = Path(self.model)
+        if not p.is_absolute() and run_path is not None:
+            p = Path(run_path).parent / p
+        return p
+
+    def to_json(self) -> str:
+        return json.dumps(self.model_dump(mode="json"), sort_keys=True)
+
+
+def apply_overrides(data: dict, overrides: list[str], path) -> dict:
+    """Apply ``key.sub=value`` overrides (values parsed as YAML) to a copy of ``data``."""
+    out = copy.deepcopy(data)
+    for item in overrides or []:
+        if "=" not in item:
+            raise ConfigError.single(path, item, "an override is key=value", value=item,
+                                     allowed="e.g. transcription.n_intervals=30")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            raise ConfigError.single(path, key, "override value is not valid YAML",
+                                     value=raw) from None
+        node = out
+        parts = key.split(".")
+        for part in parts[:-1]:
+            if not isinstance(node.get(part, {}), dict):
+                raise ConfigError.single(path, key, f"'{part}' is not a section", value=raw)
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return out
+
+
+def load_run_config(path: str | Path, overrides: list[str] | None = None) -> RunConfig:
+    path = Path(path)
+    data = apply_overrides(load_yaml(path), overrides or [], path)
+    return validate(RunConfig, data, path)

@@ -1,0 +1,1 @@
+"""Verification: solver-independent checks, hybrid simulation, Poincaré analysis."""

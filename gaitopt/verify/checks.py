@@ -1,0 +1,233 @@
+"""Solver-independent checks of a gait (numpy and the model's Functions only).
+
+Nothing here reads the NLP or IPOPT: a gait is re-checked from its stored arrays.
+
+* ``dynamics``: each collocation interval is re-integrated from its start node with classic RK4
+  on ``fine_factor`` sub-steps, under the gait's own torques (interpolated as the transcription
+  does: quadratic on Hermite-Simpson intervals, linear on trapezoid ones) and the domain's
+  constrained dynamics; the end state is compared with the next node. Reported relative to each
+  state component's range over the gait (max over components and intervals).
+* ``periodicity``: max |x(0) of the next domain - reset(x(end))| through the model's own reset
+  maps (impact solved by its KKT system, relabel, reframe).
+* ``guard``: max |g| of each domain's guard at its last node (and whether it is crossed downwards).
+* ``outputs``: max |y2| and |dy2| of the virtual constraints at every node.
+* ``contact``: worst violation (N) of the normal-force, friction-cone and centre-of-pressure limits
+  on the fine grid of the re-integration (accepted up to ``contact_tol`` x body weight).
+* ``clearance``: lowest height (m) of the ground points a domain does not hold, on the fine grid
+  (the guard point excluded at the very end of its domain).
+* ``holonomic``: drift of the contact constraints over each domain (m, rad).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from gaitopt.numeric import call
+
+
+@dataclass(frozen=True)
+class CheckLimits:
+    friction_coefficient: float = 0.7
+    min_normal_force: float = 0.0
+    fine_factor: int = 4
+    dynamics_tol: float = 2e-3
+    periodicity_tol: float = 1e-6
+    guard_tol: float = 1e-6
+    outputs_tol: float = 1e-3
+    outputs_rate_tol: float = 3e-2
+    contact_tol: float = 2e-3     # fraction of body weight
+    clearance_tol: float = 1e-3
+
+    @classmethod
+    def from_config(cls, cfg) -> "CheckLimits":
+        c = cfg.checks
+        return cls(friction_coefficient=cfg.gait.friction_coefficient,
+                   min_normal_force=0.0, fine_factor=c.fine_factor, dynamics_tol=c.dynamics_tol,
+                   periodicity_tol=c.periodicity_tol, guard_tol=c.guard_tol,
+                   outputs_tol=c.outputs_tol, outputs_rate_tol=c.outputs_rate_tol,
+                   contact_tol=c.contact_tol,
+                   clearance_tol=c.clearance_tol)
+
+
+def _interp_torque(tau_nodes: np.ndarray, method: str, frac: float) -> np.ndarray:
+    """Torque at fraction ``frac`` of an interval from its node values (columns)."""
+    if method == "hermite_simpson":
+        t0, tm, t1 = tau_nodes[:, 0::2][:, :-1], tau_nodes[:, 1::2], tau_nodes[:, 2::2]
+        a = 2 * (frac - 0.5) * (frac - 1.0)
+        b = -4 * frac * (frac - 1.0)
+        c = 2 * frac * (frac - 0.5)
+        return a * t0 + b * tm + c * t1
+    return (1 - frac) * tau_nodes[:, :-1] + frac * tau_nodes[:, 1:]
+
+
+class GaitChecker:
+    """Builds the batched Functions once per model; :meth:`check` runs on any gait."""
+
+    def __init__(self, model, limits: CheckLimits = CheckLimits(), method: str = "hermite_simpson",
+                 ground_points: list[str] | None = None):
+        self.model = model
+        self.limits = limits
+        self.method = method
+        if ground_points is None:
+            ground_points = []
+            for c in model.spec.contacts.values():
+                for row in c.constraints:
+                    if hasattr(row, "point") and row.point not in ground_points:
+                        ground_points.append(row.point)
+        self.ground_points = ground_points
+        self._maps: dict = {}
+        self.weight = model.spec.total_mass * model.gravity
+
+    def _mapped(self, fun: ca.Function, n: int) -> ca.Function:
+        key = (fun.name(), n)
+        if key not in self._maps:
+            self._maps[key] = fun.map(n)
+        return self._maps[key]
+
+    def check(self, gait) -> dict:
+        m, lim = self.model, self.limits
+        n = m.n_q
+        out: dict[str, float] = {}
+        dyn, contact_viol, min_height, holo = 0.0, 0.0, np.inf, 0.0
+        y2max, dy2max = 0.0, 0.0
+        span = np.ptp(np.hstack([np.vstack([d.q, d.dq]) for d in gait.domains]), axis=1)
+        scale = np.maximum(span, 1e-2)
+        slope = gait.slope
+        nvec = np.array([-np.sin(slope), np.cos(slope)])
+        tvec = np.array([np.cos(slope), np.sin(slope)])
+        hyb = m.hybrid
+        for d_traj, d in zip(gait.domains, hyb):
+            c = d.contact
+            q, dq = d_traj.q, d_traj.dq
+            tau = m.B @ d_traj.u + m.B_human @ d_traj.v
+            K = q.shape[1]
+            step = 2 if self.method == "hermite_simpson" else 1
+            starts = np.arange(0, K - 1, step)
+            ni = len(starts)
+            h = (d_traj.t[starts + step] - d_traj.t[starts])
+            X = np.vstack([q[:, starts], dq[:, starts]])
+            f = self._mapped(c.ddq, ni)
+            lamf = self._mapped(c.lam, ni)
+            nf = lim.fine_factor
+            hs = h / nf
+            fine_states, fine_tau = [], []
+
+            def rhs(Xs, frac):
+                T_ = _interp_torque(tau, self.method, frac)
+                acc = np.asarray(f(Xs[:n], Xs[n:], T_))
+                return np.vstack([Xs[n:], acc]), T_
+
+            for j in range(nf):
+                f0 = j / nf
+                k1, T0 = rhs(X, f0)
+                fine_states.append(X.copy())
+                fine_tau.append(T0)
+                k2, _ = rhs(X + 0.5 * hs * k1, f0 + 0.5 / nf)
+                k3, _ = rhs(X + 0.5 * hs * k2, f0 + 0.5 / nf)
+                k4, _ = rhs(X + hs * k3, f0 + 1.0 / nf)
+                X = X + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            Xend = np.vstack([q[:, starts + step], dq[:, starts + step]])
+            dyn = max(dyn, float(np.max(np.abs(X - Xend) / scale[:, None])))
+            # contact forces and clearance on the fine grid
+            for Xs, Ts in zip(fine_states + [X], fine_tau + [_interp_torque(tau, self.method,
+                                                                                1.0)]):
+                lam = np.atleast_2d(np.asarray(lamf(Xs[:n], Xs[n:], Ts)))
+                contact_viol = max(contact_viol, self._contact_violation(c, lam, nvec, tvec,
+                                                                         d_traj))
+                held = {r.split(".")[0] for r in c.row_names}
+                P = np.asarray(self._mapped(m.points_position, ni)(Xs[:n]))
+                for pname in self.ground_points:
+                    if pname in held:
+                        continue
+                    i = m.point_names.index(pname)
+                    heights = nvec @ np.vstack([P[0, i::len(m.point_names)],
+                                                P[1, i::len(m.point_names)]])
+                    if pname == d.guard.point and Xs is X:
+                        heights = heights[:-1]  # the strike itself
+                    if heights.size:
+                        min_height = min(min_height, float(heights.min()))
+            a = np.column_stack([np.atleast_1d(call(c.constraint, q[:, k])) for k in range(K)])
+            holo = max(holo, float(np.max(np.abs(a - a[:, :1]))))
+            outs_fun = _outputs(m, d_traj, d)
+            for k in range(K):
+                y2, dy2 = outs_fun(q[:, k], dq[:, k])
+                y2max = max(y2max, float(np.max(np.abs(y2))))
+                dy2max = max(dy2max, float(np.max(np.abs(dy2))))
+        per, guard, transversal = 0.0, 0.0, True
+        for i, (d_traj, d) in enumerate(zip(gait.domains, hyb)):
+            nxt = gait.domains[(i + 1) % len(gait.domains)]
+            qe, dqe = d_traj.q[:, -1], d_traj.dq[:, -1]
+            qp, dqp = call(d.reset.function, qe, dqe)
+            per = max(per, float(np.max(np.abs(np.concatenate([qp, dqp]) - nxt.x_plus))))
+            tau_e = m.B @ d_traj.u[:, -1] + m.B_human @ d_traj.v[:, -1]
+            guard = max(guard, abs(float(call(d.guard.function, qe, dqe, tau_e))))
+            if d.guard.kind == "point_height":
+                vel = call(m.point_velocity(d.guard.point), qe, dqe)
+                transversal &= bool(nvec @ vel < 0)
+        out.update(dynamics=dyn, periodicity=per, guard=guard, outputs_y2=y2max,
+                   outputs_dy2=dy2max, contact=contact_viol,
+                   clearance=float(min_height if np.isfinite(min_height) else 0.0),
+                   holonomic=holo, transversal=float(transversal))
+        return out
+
+    def _contact_violation(self, c, lam, nvec, tvec, d_traj) -> float:
+        lim = self.limits
+        ix = c.row_names.index(f"{c.point}.x")
+        iy = c.row_names.index(f"{c.point}.y")
+        F = lam[[ix, iy], :]
+        Fn, Ft = nvec @ F, tvec @ F
+        viol = np.maximum(lim.min_normal_force - Fn, 0.0)
+        viol = np.maximum(viol, np.abs(Ft) - lim.friction_coefficient * Fn)
+        if c.angle_link is not None:
+            Mz = lam[c.row_names.index(f"{c.angle_link}.angle"), :]
+            lo, hi = _foot_span(self.model, c)
+            viol = np.maximum(viol, np.maximum(lo * Fn - Mz, Mz - hi * Fn))
+        return float(viol.max(initial=0.0))
+
+    def accept(self, residuals: dict) -> tuple[bool, str]:
+        """The acceptance rule: every residual within its tolerance."""
+        lim = self.limits
+        tests = [("dynamics", residuals["dynamics"] <= lim.dynamics_tol),
+                 ("periodicity", residuals["periodicity"] <= lim.periodicity_tol),
+                 ("guard", residuals["guard"] <= lim.guard_tol),
+                 ("outputs_y2", residuals["outputs_y2"] <= lim.outputs_tol),
+                 ("outputs_dy2", residuals["outputs_dy2"] <= lim.outputs_rate_tol),
+                 ("contact", residuals["contact"] <= lim.contact_tol * self.weight),
+                 ("clearance", residuals["clearance"] >= -lim.clearance_tol),
+                 ("transversal", residuals["transversal"] == 1.0)]
+        failed = [name for name, ok in tests if not ok]
+        if failed:
+            return False, "check failed: " + ", ".join(
+                f"{f}={residuals[f]:.3g}" for f in failed)
+        return True, ""
+
+
+def _foot_span(model, c) -> tuple[float, float]:
+    pts = model.spec.links[c.angle_link].points
+    ref = np.array(pts[c.point].value)
+    along = [float(np.array(p.value)[0] - ref[0]) for name, p in pts.items() if name != c.point]
+    return min(0.0, min(along, default=0.0)), max(along, default=0.0)
+
+
+def _outputs(model, d_traj, d):
+    """Numeric y2, dy2 of a stored domain trajectory (its own phase and output definitions)."""
+    from gaitopt.hzd.outputs import DomainOutputs, OutputSpec
+
+    key = (model.hash, tuple(d_traj.outputs), d_traj.alpha.shape[1] - 1, d.name,
+           d_traj.phase_point, d_traj.stance_point)
+    if key not in _OUTPUTS:
+        _OUTPUTS[key] = DomainOutputs(model, OutputSpec(tuple(d_traj.outputs), False,
+                                                        d_traj.phase_point, d_traj.stance_point),
+                                      d_traj.alpha.shape[1] - 1, d.name)
+    outs = _OUTPUTS[key]
+
+    def f(q, dq):
+        return (call(outs.y2, q, d_traj.alpha, d_traj.beta),
+                call(outs.dy2, q, dq, d_traj.alpha, d_traj.beta))
+    return f
+
+
+_OUTPUTS: dict = {}

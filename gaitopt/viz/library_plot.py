@@ -1,0 +1,143 @@
+"""Figures of a gait library: Bézier outputs, joint trajectories, torques, stick-figure strip."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib import cm
+
+from gaitopt.hzd.bezier import bezier_samples
+from gaitopt.hzd.outputs import DomainOutputs, OutputSpec
+from gaitopt.numeric import call
+from gaitopt.viz import style
+from gaitopt.viz.model_plot import draw_model
+
+
+def _select(lib, speeds):
+    gaits = [g for g in lib.gaits if g.accepted]
+    if speeds:
+        gaits = [g for g in gaits if any(abs(g.speed_target - v) < 1e-9 for v in speeds)]
+    return gaits
+
+
+def _colors(gaits):
+    vs = np.array([g.speed_target for g in gaits])
+    lo, hi = vs.min(), max(vs.max(), vs.min() + 1e-9)
+    return [cm.viridis(0.05 + 0.85 * (v - lo) / (hi - lo)) for v in vs]
+
+
+def plot_library(model, lib, stem, *, speeds=None) -> list[Path]:
+    """Write ``<stem>_outputs.png``, ``_joints.png``, ``_torques.png``, ``_sticks.png``."""
+    import matplotlib.pyplot as plt
+
+    stem = Path(stem)
+    gaits = _select(lib, speeds)
+    if not gaits:
+        from gaitopt.errors import GaitoptError
+        raise GaitoptError("no accepted gait to plot" + (f" at speeds {speeds}" if speeds else ""))
+    colors = _colors(gaits)
+    paths = []
+    # -------------------------------------------------------------- Bézier outputs vs phase
+    d0 = gaits[0].domains
+    n_out = sum(len(d.outputs) for d in d0)
+    ncol = min(4, n_out)
+    nrow = int(np.ceil(n_out / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 2.6 * nrow), dpi=110,
+                             squeeze=False)
+    s_fine = np.linspace(0, 1, 101)
+    k = 0
+    for j, d in enumerate(d0):
+        outs = DomainOutputs(model, OutputSpec(tuple(d.outputs), False, d.phase_point,
+                                               d.stance_point), d.alpha.shape[1] - 1, d.name)
+        for r, name in enumerate(d.outputs):
+            ax = axes.flat[k]
+            k += 1
+            for g, c in zip(gaits, colors):
+                dd = g.domains[j]
+                ax.plot(s_fine, np.degrees(bezier_samples(dd.alpha[r:r + 1], s_fine)[0]),
+                        color=c, lw=1.5)
+                s_nodes = [float(call(outs.s, dd.q[:, i], dd.beta)) for i in range(dd.q.shape[1])]
+                h0 = [float(np.atleast_1d(call(outs.h0, dd.q[:, i]))[r])
+                      for i in range(dd.q.shape[1])]
+                ax.plot(s_nodes, np.degrees(h0), ".", color=c, ms=2.5)
+            ax.set_title(f"{name}" + (f" ({d.name})" if len(d0) > 1 else ""), fontsize=9)
+            ax.set_xlabel("phase s")
+            ax.set_ylabel("deg")
+            ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[k:]:
+        ax.axis("off")
+    _legend(fig, gaits, colors)
+    fig.suptitle(f"{model.name}: virtual constraints b(s, alpha) (lines) and h0(q) at the "
+                 "nodes (dots)", fontsize=10)
+    fig.tight_layout(rect=(0, 0, 0.9, 0.95))
+    paths.append(_save(fig, stem, "outputs"))
+    # ---------------------------------------------------------------- joints and torques
+    for what, label, unit in (("q", "joint angles", "deg"), ("u", "robot torques", "N*m")):
+        names = (model.coordinates[len(model.spec.base.coordinates):] if what == "q"
+                 else model.robot_joints)
+        if not names:
+            continue
+        ncol = min(4, len(names))
+        nrow = int(np.ceil(len(names) / ncol))
+        fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 2.5 * nrow), dpi=110,
+                                 squeeze=False)
+        for i, name in enumerate(names):
+            ax = axes.flat[i]
+            for g, c in zip(gaits, colors):
+                t0 = 0.0
+                for d in g.domains:
+                    if what == "q":
+                        y = np.degrees(d.q[model.coordinates.index(name)])
+                    else:
+                        y = d.u[model.robot_joints.index(name)]
+                    ax.plot((t0 + d.t) / g.step_duration, y, color=c, lw=1.3)
+                    t0 += d.duration
+            ax.set_title(name, fontsize=9)
+            ax.set_xlabel("fraction of step")
+            ax.set_ylabel(unit)
+            ax.grid(alpha=0.3)
+        for ax in list(axes.flat)[len(names):]:
+            ax.axis("off")
+        _legend(fig, gaits, colors)
+        fig.suptitle(f"{model.name}: {label}", fontsize=10)
+        fig.tight_layout(rect=(0, 0, 0.9, 0.95))
+        paths.append(_save(fig, stem, "joints" if what == "q" else "torques"))
+    # ------------------------------------------------------------------- stick figures
+    g = gaits[len(gaits) // 2]
+    fig, ax = style.new_figure(width=11, height=3.6)
+    frames = 9
+    qs = []
+    t0 = 0.0
+    for d in g.domains:
+        for i in range(d.q.shape[1]):
+            qs.append((t0 + d.t[i], d.q[:, i]))
+        t0 += d.duration
+    picks = np.linspace(0, len(qs) - 1, frames).round().astype(int)
+    for n, i in enumerate(picks):
+        q = qs[i][1].copy()
+        offset = 0.55 * n
+        if model.spec.base.type == "floating":
+            q[0] += offset
+        draw_model(model, q, ax, labels=False)
+    xs = np.array([-0.6, 0.55 * frames + 0.4])
+    ax.plot(xs, np.tan(g.slope) * xs, color=style.GROUND, lw=2)
+    ax.set_aspect("equal")
+    ax.set_title(f"{model.name}: one step at {g.speed_target:.2f} m/s (L = {g.step_length:.2f} m,"
+                 f" T = {g.step_duration:.2f} s), frames spread apart for clarity", fontsize=10)
+    ax.set_xlabel("x [m] (frames offset)")
+    ax.set_yticks([])
+    paths.append(_save(fig, stem, "sticks"))
+    return paths
+
+
+def _legend(fig, gaits, colors):
+    handles = [fig.axes[0].plot([], [], color=c, lw=2)[0] for c in colors]
+    fig.legend(handles, [f"{g.speed_target:.2f} m/s" for g in gaits], loc="center right",
+               fontsize=8, title="speed", title_fontsize=8)
+
+
+def _save(fig, stem: Path, what: str) -> Path:
+    path = stem.with_name(f"{stem.name}_{what}.png")
+    style.save(fig, path)
+    return path

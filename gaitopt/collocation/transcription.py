@@ -132,6 +132,9 @@ class GaitNLP:
         def point_fn(name):
             return ca.Function(f"p_{name}", [q_sym], [kin.points[name]])
 
+        def angle_fn(link):
+            return ca.Function(f"angle_{link}", [q_sym], [kin.frames[link].angle])
+
         def vel_fn(name):
             J = ca.jacobian(kin.points[name], q_sym)
             return ca.Function(f"v_{name}", [q_sym, dq_sym], [J @ dq_sym])
@@ -276,6 +279,9 @@ class GaitNLP:
             dq_plus = dqe
             if r.impact is not None:
                 ci = m.contacts[r.impact]
+                if ci.angle_link is not None and not self._angle_implied(d, ci):
+                    # a flat-foot strike: the struck foot lands flat on the ground
+                    G.add(f"{tag}.strike_flat", angle_fn(ci.angle_link)(qe) - slope)
                 DQP = lay.add(f"{tag}.dq_plus", n, lb=-3 * dqb, ub=3 * dqb)
                 IMP = lay.add(f"{tag}.impulse", ci.n_c, lb=-1e4, ub=1e4)
                 G.add(f"{tag}.impact", m.mass_matrix(qe) @ (DQP - dqe) - ci.A(qe).T @ IMP)
@@ -316,6 +322,15 @@ class GaitNLP:
         self.f = cost
         self.step_length_expr = step
         self.total_time_expr = total_T
+
+    def _angle_implied(self, d, impact_contact) -> bool:
+        """True when two points of the struck link are already on the ground at the guard (the
+        guard point and a point the domain's contact holds), so the foot is flat anyway."""
+        owner = self.model.spec.point_owner()
+        link = impact_contact.angle_link
+        held = {r.split(".")[0] for r in d.contact.row_names}
+        return owner.get(d.guard.point) == link and any(
+            owner.get(p) == link and p != d.guard.point for p in held)
 
     def _foot_extent(self, plan) -> tuple[float, float]:
         """Admissible centre-of-pressure offsets (m) along the sole from the contact point."""

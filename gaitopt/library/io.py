@@ -117,6 +117,8 @@ def write_library(path, lib: LibraryFile, *, base_type: str = "floating") -> Pat
     try:
         with h5py.File(tmp, "w") as f:
             a = f.attrs
+            for k, v in lib.attrs.items():  # extra attributes first: the standard ones win
+                a[k] = v
             a["format"] = FORMAT
             a["schema_version"] = SCHEMA_VERSION
             a["gaitopt_version"] = __version__
@@ -128,8 +130,6 @@ def write_library(path, lib: LibraryFile, *, base_type: str = "floating") -> Pat
             a["row_units"] = json.dumps(_row_units(lib.coordinates, base_type))
             a["n_gaits"] = len(lib.gaits)
             a["n_failures"] = len(lib.failures)
-            for k, v in lib.attrs.items():
-                a[k] = v
             f.create_dataset("model_yaml", data=lib.model_yaml, dtype=h5py.string_dtype())
             f.create_dataset("config_json", data=lib.config_json, dtype=h5py.string_dtype())
             gg = f.create_group("gaits")

@@ -90,7 +90,7 @@ class LibraryBuilder:
             res = self.solver.solve([speed, slope], x0)
         elif self.cfg.solver.warm_start and warm.lam_x is not None:
             res = self.solver.solve([speed, slope], warm.x, warm.lam_x, warm.lam_g)
-        else:
+        else:  # primal point only, IPOPT's default start
             res = self.solver.solve([speed, slope], warm.x)
         gait = unpack_gait(self.nlp, res)
         if res.succeeded:
@@ -108,8 +108,13 @@ class LibraryBuilder:
                             self._done, self._total, message or gait.reason))
 
     def _step(self, speed, slope, warm: Gait | None, depth: int) -> Gait:
-        """Solve at ``speed`` from ``warm``; on failure bisect towards it."""
+        """Solve at ``speed`` from ``warm``; on failure restart from the neighbour's primal point
+        with the cold solver, then bisect towards ``speed``."""
         gait = self.solve(speed, slope, warm)
+        if not gait.accepted and warm is not None and warm.lam_x is not None:
+            self._report("retry", gait, "retrying from the neighbour's primal point")
+            primal = Gait(**{**warm.__dict__, "lam_x": None, "lam_g": None})
+            gait = self.solve(speed, slope, primal)
         if gait.accepted or warm is None or depth >= self.cfg.library.max_retries:
             return gait
         mid = 0.5 * (warm.speed_target + speed) if warm.slope == slope else speed

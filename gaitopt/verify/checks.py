@@ -94,7 +94,9 @@ class GaitChecker:
         dyn, contact_viol, min_height, holo = 0.0, 0.0, np.inf, 0.0
         y2max, dy2max = 0.0, 0.0
         span = np.ptp(np.hstack([np.vstack([d.q, d.dq]) for d in gait.domains]), axis=1)
-        scale = np.maximum(span, 1e-2)
+        # floors keep near-constant components (a rigid human joint) from dividing by ~0:
+        # 0.1 m or rad for positions, 1 m/s or rad/s for velocities
+        scale = np.maximum(span, np.r_[np.full(n, 0.1), np.full(n, 1.0)])
         slope = gait.slope
         nvec = np.array([-np.sin(slope), np.cos(slope)])
         tvec = np.array([np.cos(slope), np.sin(slope)])

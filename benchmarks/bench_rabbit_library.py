@@ -1,0 +1,113 @@
+"""gaitopt vs a plain CasADi transcription on the shipped rabbit library problem, in one run.
+
+Run:  python benchmarks/bench_rabbit_library.py [--speeds 0.15,0.55,1.05] [--skip-process]
+
+Both solve the rabbit gait at each speed of configs/runs/rabbit.yaml on the same grid
+(Hermite-Simpson, 25 intervals) with the same cost (int |u|^2 dt); the plain baseline
+(benchmarks/plain_baseline.py: explicit dynamics by a symbolic KKT solve, SX, one nlpsol with the
+step time as a parameter, lists of variables and bounds, naive cold start) is given gaitopt's step
+length at each speed, so both walk the same step. gaitopt also enforces the virtual constraints,
+the contact and clearance constraints and checks every gait; the baseline does none of that.
+
+Printed: build times; per-gait median wall time of cold solves (each from its initial guess) and
+of warm-started sweep steps; the ratios baseline / gaitopt; IPOPT's time in function evaluation
+versus its own linear algebra; and the wall time of the whole shipped library as a process
+(``gaitopt generate``: NLP build, solves, checks and the HDF5 file).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from plain_baseline import solve_plain  # noqa: E402
+
+from gaitopt.library.sweep import LibraryBuilder  # noqa: E402
+from gaitopt.model import load_model  # noqa: E402
+from gaitopt.runconfig import load_run_config  # noqa: E402
+
+RUN = ROOT / "configs" / "runs" / "rabbit.yaml"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--speeds", help="comma-separated subset of the run's speeds")
+    ap.add_argument("--skip-process", action="store_true")
+    a = ap.parse_args()
+    cfg = load_run_config(RUN)
+    speeds = [float(v) for v in a.speeds.split(",")] if a.speeds else list(cfg.library.speeds_mps)
+    model = load_model(cfg.model_path(RUN))
+
+    t0 = time.perf_counter()
+    b = LibraryBuilder(model, cfg)
+    b.solver._instance(False)
+    b.solver._instance(True)
+    build_g = time.perf_counter() - t0
+    cold, cold_eval, cold_it, gaits = [], [], [], {}
+    for v in speeds:
+        g = b.solve(v, model.slope)
+        st = g.solve_stats
+        cold.append(st["wall_time_s"])
+        cold_eval.append(st["eval_time_s"])
+        cold_it.append(st["iterations"])
+        gaits[v] = g
+        print(f"gaitopt cold  v={v:.2f}: {g.status:<10} {st['iterations']:4d} it "
+              f"{st['wall_time_s']:.3f} s (eval {st['eval_time_s']:.3f} s) "
+              f"{'accepted' if g.accepted else g.reason}")
+    warm, warm_eval, warm_it = [], [], []
+    ordered = sorted(speeds)
+    for prev, v in zip(ordered, ordered[1:]):
+        if not gaits[prev].accepted:
+            continue
+        g = b.solve(v, model.slope, gaits[prev])
+        st = g.solve_stats
+        warm.append(st["wall_time_s"])
+        warm_eval.append(st["eval_time_s"])
+        warm_it.append(st["iterations"])
+        print(f"gaitopt warm  {prev:.2f}->{v:.2f}: {g.status:<10} {st['iterations']:4d} it "
+              f"{st['wall_time_s']:.3f} s")
+    lengths = [gaits[v].step_length if gaits[v].accepted else 0.3 for v in speeds]
+    base_build, base, base_it = 0.0, [], []
+    for v, L in zip(speeds, lengths):
+        bb, out = solve_plain(model, [v], step_length=L)
+        base_build = max(base_build, bb)
+        (_, status, it, dt), = out
+        base.append(dt)
+        base_it.append(it)
+        print(f"plain  cold   v={v:.2f} L={L:.3f}: {status:<24} {it:4d} it {dt:.3f} s")
+
+    med = statistics.median
+    print("\nmedian per gait (s)            plain     gaitopt   ratio")
+    print(f"  cold solve                  {med(base):7.3f}   {med(cold):7.3f}   "
+          f"{med(base) / med(cold):5.2f}x")
+    if warm:
+        print(f"  warm-started sweep step     {med(base):7.3f}   {med(warm):7.3f}   "
+              f"{med(base) / med(warm):5.2f}x")
+    print(f"  iterations (median)         {med(base_it):7.0f}   {med(cold_it):7.0f} cold, "
+          f"{med(warm_it) if warm else float('nan'):.0f} warm")
+    print(f"  NLP build (s, one speed)    {base_build:7.2f}   {build_g:7.2f}")
+    ev = sum(cold_eval) + sum(warm_eval)
+    tot = sum(cold) + sum(warm)
+    print(f"gaitopt IPOPT time: function evaluation {ev:.2f} s ({100 * ev / tot:.0f}%), linear "
+          f"algebra and the rest {tot - ev:.2f} s ({100 * (tot - ev) / tot:.0f}%)")
+    if not a.skip_process:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            proc = subprocess.run([sys.executable, "-m", "gaitopt.cli", "generate", str(RUN),
+                                   "-o", str(Path(tmp) / "rabbit.h5"), "--no-resume"],
+                                  capture_output=True, text=True)
+            wall = time.perf_counter() - t0
+        last = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else proc.stderr
+        print(f"whole shipped library as a process: {wall:.2f} s (exit {proc.returncode}): {last}")
+
+
+if __name__ == "__main__":
+    main()

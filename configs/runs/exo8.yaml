@@ -1,0 +1,33 @@
+# Heel-flat-toe walking of the 8-DoF human-exoskeleton biped (total energy shaping paper), near
+# 1 m/s, on the model's slope. Three domains per step, each with its own grid: heel contact
+# (underactuated by one: five joint outputs), flat foot (fully actuated: hip velocity plus four
+# joint outputs), toe contact (five joint outputs). The exoskeleton supplies all joint torque
+# (the human inputs act through the same B; here they are held at zero).
+format: gaitopt-run/1
+name: exo8
+model: ../models/exo8.yaml
+gait:
+  bezier_degree: 4
+  hip_point: hip
+  outputs: {positions: [theta_a, theta_k, theta_h, theta_sk, theta_sa]}
+  domains:
+    heel_contact: {n_intervals: 6, time_fraction: 0.15}
+    flat_foot:
+      n_intervals: 12
+      time_fraction: 0.55
+      outputs: {positions: [theta_k, theta_h, theta_sk, theta_sa], velocity: true}
+    toe_contact: {n_intervals: 8, time_fraction: 0.30}
+  human_torque: zero
+  cost: torque_squared
+  step_duration_s: {min: 0.4, max: 1.0}
+  step_length_m: {min: 0.3, max: 0.9}
+  clearance: {point: swing_toe, domain: flat_foot, height_m: 0.02}
+  retraction: false
+  friction_coefficient: 0.8
+  min_normal_force_N: 20.0
+  zmp_margin_m: 0.01
+transcription:
+  method: hermite_simpson
+library:
+  speeds_mps: [0.9, 1.0, 1.1]
+  seed_speed_mps: 1.0

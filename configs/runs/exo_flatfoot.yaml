@@ -1,0 +1,30 @@
+# Flat-footed walking of the human-exoskeleton model, the gait library of Sec. IV-A of the HZD
+# exoskeleton paper: 7 speeds, step duration near 0.8 s, ZMP and friction constraints, the user's
+# torso upright and arms down (rigid human, Appendix III (l)). Outputs as in Remark 2 restricted to
+# the sagittal plane: hip velocity (relative degree one) and eight position outputs.
+format: gaitopt-run/1
+name: exo_flatfoot
+model: ../models/exo_flatfoot.yaml
+gait:
+  bezier_degree: 5
+  hip_point: hip
+  outputs:
+    positions: [stance_knee, pelvis_pitch, stance_arm_pitch, torso_pitch, swing_arm_pitch,
+                swing_knee, swing_hip, swing_foot.angle]
+    velocity: true
+    velocity_gain: 10.0
+  rigid_human: true
+  cost: torque_squared
+  step_duration_s: {min: 0.75, max: 0.85}
+  step_length_m: {min: 0.05, max: 0.5}
+  clearance: {point: swing_toe, height_m: 0.03}
+  retraction: false
+  friction_coefficient: 0.6
+  min_normal_force_N: 50.0
+  zmp_margin_m: 0.02
+transcription:
+  method: hermite_simpson
+  n_intervals: 20
+library:
+  speeds_mps: [0.13, 0.15, 0.18, 0.20, 0.24, 0.29, 0.34]
+  seed_speed_mps: 0.20

@@ -1,0 +1,187 @@
+"""A small rabbit library end to end: solve, check, HDF5, interpolation, failures, resume."""
+
+import shutil
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from gaitopt.cli import main
+from gaitopt.errors import GaitoptError
+from gaitopt.library.generate import checkpoint_path, generate_library
+from gaitopt.library.interpolate import GaitLibrary, OutOfRange
+from gaitopt.library.io import LibraryFormatError, read_library, write_library
+from gaitopt.model import load_model
+from gaitopt.numeric import call
+
+ROOT = Path(__file__).resolve().parents[2]
+RUN = ROOT / "tests" / "data" / "rabbit_small.yaml"
+
+
+@pytest.fixture(scope="module")
+def small_library(tmp_path_factory):
+    out = tmp_path_factory.mktemp("lib") / "rabbit_small.h5"
+    res = generate_library(RUN, out)
+    return res
+
+
+def test_all_three_gaits_accepted(small_library):
+    sw = small_library.sweep
+    assert [round(g.speed_target, 3) for g in sw.gaits] == [0.4, 0.5, 0.6]
+    assert not sw.failures
+    for g in sw.gaits:
+        assert g.accepted and g.status == "SUCCEEDED"
+        assert abs(g.speed - g.speed_target) < 1e-6
+        r = g.residuals
+        assert r["periodicity"] < 1e-6
+        assert r["outputs_y2"] < 1e-3
+        assert r["dynamics"] < 5e-3
+        assert r["transversal"] == 1.0
+
+
+def test_gait_is_periodic_through_the_impact_map(small_library):
+    model = load_model(ROOT / "configs" / "models" / "rabbit.yaml")
+    g = small_library.sweep.gaits[1]
+    d = model.hybrid[0]
+    qe, dqe = g.domains[0].q[:, -1], g.domains[0].dq[:, -1]
+    qp, dqp = call(d.reset.function, qe, dqe)
+    np.testing.assert_allclose(np.concatenate([qp, dqp]), g.x_plus, atol=1e-6)
+    # the swing foot strikes the ground at the end and the stance foot starts at the origin
+    assert abs(call(model.point_position("swing_foot"), qe)[1]) < 1e-8
+    np.testing.assert_allclose(call(model.point_position("stance_foot"), g.domains[0].q[:, 0]),
+                               0.0, atol=1e-8)
+
+
+def test_hdf5_round_trip_is_bit_for_bit(small_library, tmp_path):
+    lib = read_library(small_library.path)
+    assert lib.complete and len(lib.gaits) == 3
+    for g_file, g_mem in zip(lib.gaits, small_library.sweep.gaits):
+        for df, dm in zip(g_file.domains, g_mem.domains):
+            for name in ("t", "q", "dq", "ddq", "u", "v", "lam", "alpha", "beta", "dq_plus",
+                         "impulse"):
+                a, b = getattr(df, name), getattr(dm, name)
+                assert np.array_equal(np.asarray(a), np.asarray(b)), name
+        assert g_file.objective == g_mem.objective
+        assert g_file.residuals == pytest.approx(g_mem.residuals, abs=0, rel=0)
+    # writing what was read gives the same content again
+    again = tmp_path / "again.h5"
+    write_library(again, lib)
+    lib2 = read_library(again)
+    for a, b in zip(lib.gaits, lib2.gaits):
+        assert np.array_equal(a.domains[0].q, b.domains[0].q)
+    assert lib2.model_yaml == lib.model_yaml and lib2.config_json == lib.config_json
+
+
+def test_file_carries_its_provenance(small_library):
+    with h5py.File(small_library.path) as f:
+        a = f.attrs
+        assert a["format"] == "gaitopt-library" and a["schema_version"] == 1
+        assert a["model_name"] == "rabbit" and len(a["model_hash"]) == 16
+        assert "gaitopt_version" in a and bool(a["complete"])
+        q = f["gaits/0/domains/0/q"]
+        assert "coordinate" in q.attrs["axes"] and q.attrs["units"] == "row_units"
+        assert "torso" in f["model_yaml"][()].decode()
+        assert "n_intervals" in f["config_json"][()].decode()
+
+
+def test_interpolation_eq_15_16(small_library):
+    lib = GaitLibrary(small_library.sweep.gaits)
+    g = lib.at(0.5)
+    assert g is lib.gaits[1]
+    mid = lib.at(0.45)
+    a, b = lib.gaits[0], lib.gaits[1]
+    np.testing.assert_allclose(mid.domains[0].alpha, 0.5 * (a.domains[0].alpha
+                                                            + b.domains[0].alpha))
+    np.testing.assert_allclose(mid.domains[0].q, 0.5 * (a.domains[0].q + b.domains[0].q))
+    assert mid.speed_target == 0.45 and mid.status == "INTERPOLATED"
+    with pytest.raises(OutOfRange, match="outside the library"):
+        lib.at(0.9)
+    assert lib.at(0.9, clip=True) is lib.gaits[-1]
+
+
+def test_corrupt_truncated_newer_and_partial_files_are_refused(small_library, tmp_path):
+    bad = tmp_path / "random.h5"
+    bad.write_bytes(np.random.default_rng(0).bytes(4096))
+    with pytest.raises(LibraryFormatError, match="not a readable HDF5"):
+        read_library(bad)
+    data = small_library.path.read_bytes()
+    cut = tmp_path / "cut.h5"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(LibraryFormatError):
+        read_library(cut)
+    newer = tmp_path / "newer.h5"
+    shutil.copy(small_library.path, newer)
+    with h5py.File(newer, "r+") as f:
+        f.attrs["schema_version"] = 99
+    with pytest.raises(LibraryFormatError, match="newer than this gaitopt"):
+        read_library(newer)
+    partial = tmp_path / "partial.h5"
+    shutil.copy(small_library.path, partial)
+    with h5py.File(partial, "r+") as f:
+        f.attrs["complete"] = False
+    with pytest.raises(LibraryFormatError, match="unfinished run"):
+        read_library(partial)
+    assert len(read_library(partial, allow_partial=True).gaits) == 3
+    other = tmp_path / "other.h5"
+    with h5py.File(other, "w") as f:
+        f.attrs["format"] = "something-else"
+    with pytest.raises(LibraryFormatError, match="format is"):
+        read_library(other)
+    assert main(["library", "show", str(cut)]) == 2
+
+
+def test_infeasible_speed_is_a_recorded_failure(tmp_path):
+    # 5 m/s with steps of at most 0.5 m taking at least 0.2 s cannot be walked
+    out = tmp_path / "impossible.h5"
+    res = generate_library(RUN, out, overrides=["library.speeds_mps=[5.0]",
+                                                 "library.seed_speed_mps=5.0",
+                                                 "solver.max_iter=60"])
+    assert not res.sweep.gaits and len(res.sweep.failures) == 1
+    f = res.sweep.failures[0]
+    assert f.status != "SUCCEEDED" and f.ipopt_status
+    lib = read_library(out)
+    assert lib.gaits == [] and lib.failures[0].speed_target == 5.0
+
+
+def test_interrupted_run_resumes_from_its_checkpoint(small_library, tmp_path):
+    out = tmp_path / "resumed.h5"
+    lib = read_library(small_library.path)
+    lib.gaits = lib.gaits[1:2]          # pretend the run stopped after the seed gait
+    lib.complete = False
+    write_library(checkpoint_path(out), lib)
+    with pytest.raises(LibraryFormatError):
+        read_library(checkpoint_path(out))   # a checkpoint is never taken for a library
+    res = generate_library(RUN, out)
+    assert res.resumed == 1
+    assert len(res.sweep.gaits) == 3 and not checkpoint_path(out).exists()
+    assert res.sweep.gaits[1].objective == lib.gaits[0].objective  # reused, not re-solved
+
+
+def test_cli_generate_show_plot_export(small_library, tmp_path, capsys):
+    assert main(["library", "show", str(small_library.path)]) == 0
+    out = capsys.readouterr().out
+    assert "0.400" in out and "SUCCEEDED" in out
+    stem = tmp_path / "fig"
+    assert main(["library", "plot", str(small_library.path), "-o", str(stem)]) == 0
+    for what in ("outputs", "joints", "torques", "sticks"):
+        p = tmp_path / f"fig_{what}.png"
+        assert p.exists() and p.stat().st_size > 10_000
+    mat = tmp_path / "lib.mat"
+    assert main(["library", "export-mat", str(small_library.path), "-o", str(mat)]) == 0
+    from scipy.io import loadmat
+    m = loadmat(mat)
+    assert m["gaits"].size == 3
+
+
+def test_cli_generate_bad_override_exits_2(tmp_path, capsys):
+    rc = main(["generate", str(RUN), "-o", str(tmp_path / "x.h5"), "--set",
+               "transcription.method=euler"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "transcription.method" in err and str(RUN) in err
+
+
+def test_library_without_accepted_gaits_cannot_interpolate():
+    with pytest.raises(GaitoptError, match="no accepted gait"):
+        GaitLibrary([])

@@ -1,0 +1,95 @@
+"""The transcription without IPOPT: residuals vanish at points known to satisfy them."""
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from gaitopt.collocation.problem import GaitProblem
+from gaitopt.collocation.transcription import GaitNLP
+from gaitopt.model import load_model
+from gaitopt.numeric import call
+from gaitopt.runconfig import load_run_config
+
+ROOT = Path(__file__).resolve().parents[2]
+RUN = ROOT / "tests" / "data" / "rabbit_small.yaml"
+
+
+@pytest.fixture(scope="module", params=["hermite_simpson", "trapezoid"])
+def nlp(request):
+    cfg = load_run_config(RUN, [f"transcription.method={request.param}"])
+    model = load_model(cfg.model_path(RUN))
+    return GaitNLP(GaitProblem(model, cfg), request.param)
+
+
+def _g(nlp, x, p=(0.5, 0.0)):
+    f = ca.Function("g", [nlp.layout.vector(), nlp.p], [nlp.constraints.vector()])
+    return np.asarray(f(x, p)).ravel()
+
+
+def _block(nlp, g, prefix):
+    out = []
+    for name, off, lb in zip(nlp.constraints.names, nlp.constraints.offsets, nlp.constraints.lb):
+        if name.startswith(prefix):
+            out.append(g[off:off + lb.size])
+    assert out, prefix
+    return np.concatenate(out)
+
+
+def test_defects_vanish_on_a_cubic_trajectory(nlp, rng):
+    """Hermite-Simpson is exact for cubic q(t) (trapezoid for linear dq)."""
+    m = nlp.model
+    n = m.n_q
+    grid = nlp.grids[0]
+    T = 0.6
+    t = grid.tau * T
+    c = rng.normal(size=(n, 4)) * 0.3
+    if nlp.method == "trapezoid":
+        c[:, 3] = 0.0
+        c[:, 2] = 0.0  # q quadratic -> dq linear: trapezoid exact
+    q = c[:, :1] + c[:, 1:2] * t + c[:, 2:3] * t**2 + c[:, 3:4] * t**3
+    dq = c[:, 1:2] + 2 * c[:, 2:3] * t + 3 * c[:, 3:4] * t**2
+    ddq = 2 * c[:, 2:3] + 6 * c[:, 3:4] * t
+    if nlp.method == "trapezoid":
+        # trapezoid on the dq-defect needs ddq consistent with linear dq: constant ddq
+        ddq = np.repeat(2 * c[:, 2:3], len(t), axis=1)
+    x = nlp.layout.pack({"d0.T": T, "d0.q": q, "d0.dq": dq, "d0.ddq": ddq})
+    g = _g(nlp, x)
+    assert np.abs(_block(nlp, g, "d0.defect")).max() < 1e-12
+
+
+def test_dynamics_residual_vanishes_in_static_balance(nlp):
+    """Standing still with the COM over the stance foot: lam = (0, m g), u = joint gravity."""
+    m = nlp.model
+    q = np.array([0.0, 0.0, 0.0, 0.3, -0.4, -0.2, -0.3])
+    # pitch the torso so that the COM is above the stance foot, then put the foot at the origin
+    for _ in range(50):
+        com = call(m.com_position, q)
+        foot = call(m.point_position("stance_foot"), q)
+        hip_height = call(m.point_position("hip"), q)[1] - foot[1]
+        q[3] += (com[0] - foot[0]) / hip_height
+    q[:2] -= call(m.point_position("stance_foot"), q)
+    K = nlp.grids[0].n_nodes
+    N = call(m.gravity_vector, q)
+    lam = np.array([0.0, m.spec.total_mass * m.gravity])
+    A = call(m.contacts["point_foot"].A, q)
+    resid_base = N - A.T @ lam
+    assert np.abs(resid_base[:3]).max() < 1e-8  # balance found
+    u = resid_base[3:]
+    x = nlp.layout.pack({"d0.q": np.tile(q[:, None], (1, K)), "d0.dq": 0.0, "d0.ddq": 0.0,
+                         "d0.u": np.tile(u[:, None], (1, K)),
+                         "d0.lam": np.tile(lam[:, None], (1, K))})
+    g = _g(nlp, x)
+    assert np.abs(_block(nlp, g, "d0.dynamics")).max() < 1e-8
+    assert np.abs(_block(nlp, g, "d0.holonomic")).max() < 1e-12
+    assert np.abs(_block(nlp, g, "d0.defect")).max() < 1e-12
+
+
+def test_problem_size_and_names(nlp):
+    assert nlp.n_x == nlp.layout.size and nlp.n_g == nlp.constraints.size
+    names = set(n.split("[")[0] for n in nlp.constraints.names)
+    for expected in ("d0.dynamics", "d0.holonomic", "d0.y2_dynamics", "d0.y2_start",
+                     "d0.dy2_start", "d0.guard", "d0.impact", "d0.reset_continuity", "speed",
+                     "d0.normal_force", "d0.friction", "clearance"):
+        assert expected in names, expected

@@ -71,7 +71,9 @@ class Gait(_Strict):
     human_torque: Literal["free", "zero"] = Field("free", description="zero: the exoskeleton "
                                                   "supplies all joint torque (passive user)")
     rigid_human: bool = Field(False, description="hold human joints at zero (torso upright "
-                              "relative to the exoskeleton, arms down), Appendix III (l)")
+                              "relative to the exoskeleton, arms down), Appendix III (l): by "
+                              "bounds along the orbit and locked through impacts; they are then "
+                              "not outputs")
     step_duration_s: Range = Range(min=0.2, max=3.0)
     step_length_m: Range | None = None
     clearance: Clearance | None = Clearance()

@@ -63,6 +63,8 @@ class GaitProblem:
             opt = g.domains.get(d.name)
             out_cfg: Outputs = (opt.outputs if opt and opt.outputs else g.outputs)
             positions = actuated if out_cfg.positions == "actuated_joints" else out_cfg.positions
+            if g.rigid_human:  # held by bounds instead (Appendix III (l))
+                positions = [p for p in positions if p not in model.human_joints]
             key = f"gait.domains.{d.name}.outputs" if opt and opt.outputs else "gait.outputs"
             try:
                 outs = DomainOutputs(model, OutputSpec(tuple(positions), out_cfg.velocity,
@@ -96,6 +98,8 @@ class GaitProblem:
         else:
             self.clearance = None
         self.swing_point = self.domains[-1].domain.guard.point
+        #: coordinates held at zero along the orbit and through impacts (rigid human)
+        self.locked = tuple(model.human_joints) if g.rigid_human else ()
         self.actuated = actuated
 
     @property

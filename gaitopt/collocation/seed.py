@@ -138,7 +138,9 @@ def seed_guess(nlp, speed: float, slope: float, n_keys: int = 6) -> np.ndarray:
         r = d.reset
         qe, dqe = Q[:, -1], DQ[:, -1]
         if r.impact is not None:
-            dqp, imp = call(r.impact_map, qe, dqe)
+            imp_map = (m.hybrid.reset_with_locked(plan.index, prob.locked).impact_map
+                       if prob.locked else r.impact_map)
+            dqp, imp = call(imp_map, qe, dqe)
             values[f"{tag}.dq_plus"] = dqp
             values[f"{tag}.impulse"] = np.atleast_1d(imp)
         if r.reframe is not None:

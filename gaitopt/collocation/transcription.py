@@ -103,6 +103,10 @@ class GaitNLP:
             vl = m.spec.links[ln].joint.velocity_limit
             if vl is not None:
                 dqb[nb + i] = vl.value
+        for name in self.problem.locked:  # rigid human: the joint is held at zero
+            i = m.coordinates.index(name)
+            qlb[i] = qub[i] = 0.0
+            dqb[i] = 0.0
         ub_u = np.array([self._torque_limit(j) for j in m.robot_joints])
         ub_v = np.array([self._torque_limit(j) for j in m.human_joints])
         return qlb, qub, dqb, ub_u, ub_v
@@ -157,10 +161,6 @@ class GaitNLP:
                  else ca.SX.zeros(m.n_h, K))
             alb = np.full((outs.n_y2, outs.degree + 1), -2 * np.pi)
             aub = -alb
-            if gait.rigid_human:
-                for r, name in enumerate(outs.spec.positions):
-                    if name in m.human_joints:
-                        alb[r, :] = aub[r, :] = 0.0
             ALPHA = lay.add(f"{tag}.alpha", (outs.n_y2, outs.degree + 1), lb=alb, ub=aub)
             BETA = lay.add(f"{tag}.beta", 2, lb=-10.0, ub=10.0, guess=[-0.2, 0.2])
             VD = None
@@ -169,7 +169,8 @@ class GaitNLP:
                     self.vd = lay.add("v_d", 1, lb=0.0, ub=5.0, guess=0.5)
                 VD = self.vd
             if self.dynamics == "implicit":
-                DDQ = lay.add(f"{tag}.ddq", (n, K), lb=-1000.0, ub=1000.0)
+                ddqb = np.where(dqb > 0, 1000.0, 0.0)
+                DDQ = lay.add(f"{tag}.ddq", (n, K), lb=-ddqb, ub=ddqb)
                 LAM = lay.add(f"{tag}.lam", (c.n_c, K), lb=-1e5, ub=1e5)
             tau_all = B @ U + Bh @ V
             A_f, dA_f = c.A, c.dA_dq
@@ -283,8 +284,13 @@ class GaitNLP:
                     # a flat-foot strike: the struck foot lands flat on the ground
                     G.add(f"{tag}.strike_flat", angle_fn(ci.angle_link)(qe) - slope)
                 DQP = lay.add(f"{tag}.dq_plus", n, lb=-3 * dqb, ub=3 * dqb)
-                IMP = lay.add(f"{tag}.impulse", ci.n_c, lb=-1e4, ub=1e4)
-                G.add(f"{tag}.impact", m.mass_matrix(qe) @ (DQP - dqe) - ci.A(qe).T @ IMP)
+                nl = len(prob.locked)
+                IMP = lay.add(f"{tag}.impulse", ci.n_c + nl, lb=-1e4, ub=1e4)
+                S = np.zeros((nl, n))
+                for i, name in enumerate(prob.locked):
+                    S[i, m.coordinates.index(name)] = 1.0
+                A_imp = ca.vertcat(ci.A(qe), ca.DM(S)) if nl else ci.A(qe)
+                G.add(f"{tag}.impact", m.mass_matrix(qe) @ (DQP - dqe) - A_imp.T @ IMP)
                 G.add(f"{tag}.impact_contact", ci.A(qe) @ DQP)
                 dq_plus = DQP
             q_plus = qe

@@ -57,7 +57,8 @@ def generate_library(run_path, output, *, overrides: list[str] | None = None,
             if old.model_hash == model.hash and json.loads(old.config_json) == json.loads(
                     config_json):
                 done = [g for g in old.gaits if g.accepted]
-                _restore_warm_start(builder, done)
+                if not _restore_warm_start(builder, done):
+                    done = []   # written by a different NLP layout: not resumable
         except LibraryFormatError:
             done = []
     state = {"gaits": list(done), "failures": []}
@@ -86,10 +87,16 @@ def generate_library(run_path, output, *, overrides: list[str] | None = None,
     return GenerateResult(output, result, len(done), time.perf_counter() - t0)
 
 
-def _restore_warm_start(builder: LibraryBuilder, gaits) -> None:
+def _restore_warm_start(builder: LibraryBuilder, gaits) -> bool:
     """Rebuild the primal vector of checkpointed gaits so chains can continue from them (the
-    duals are not stored: those warm starts use the primal point only)."""
+    duals are not stored: those warm starts use the primal point only). False if a gait does not
+    fit the NLP's layout."""
     nlp = builder.nlp
+    for g in gaits:
+        for plan, d in zip(nlp.problem.domains, g.domains):
+            if d.q.shape != nlp.layout[f"d{plan.index}.q"].shape or \
+                    d.alpha.shape != nlp.layout[f"d{plan.index}.alpha"].shape:
+                return False
     for g in gaits:
         values = {}
         for plan, d in zip(nlp.problem.domains, g.domains):
@@ -105,3 +112,4 @@ def _restore_warm_start(builder: LibraryBuilder, gaits) -> None:
             values["v_d"] = g.v_d
         g.x = nlp.layout.pack(values)
         g.lam_x = g.lam_g = None
+    return True

@@ -76,7 +76,7 @@ class LibraryBuilder:
                                  constr_viol_tol=s.constr_viol_tol, print_level=s.print_level,
                                  mu_init_warm=s.mu_init_warm, warm_max_iter=s.warm_max_iter)
         self.checker = GaitChecker(model, CheckLimits.from_config(cfg), tr.method,
-                                   self.problem.ground_points)
+                                   self.problem.ground_points, self.problem.locked)
         self.progress = progress or (lambda e: None)
         self.build_time_s = time.perf_counter() - t0
         self._done = 0

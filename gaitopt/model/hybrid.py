@@ -112,20 +112,26 @@ class HybridModel:
             g = dist - contact.cop_offset(contact.lam(q, dq, tau))
         return ca.Function(f"guard_{d.name}", [q, dq, tau], [g], ["q", "dq", "tau"], ["g"])
 
-    def _reset(self, d) -> Reset:
+    def reset_with_locked(self, index: int, locked: tuple[str, ...]) -> Reset:
+        """The reset of domain ``index`` with ``locked`` coordinates held rigid through its
+        impact (see :func:`gaitopt.model.impact.impact_function`)."""
+        return self._reset(self.model.spec.domains[index], tuple(locked))
+
+    def _reset(self, d, locked: tuple[str, ...] = ()) -> Reset:
         m = self.model
         n = m.n_q
         q, dq = ca.MX.sym("q", n), ca.MX.sym("dq_minus", n)
         qp, dqp = q, dq
         imp = None
         if d.reset.impact is not None:
-            imp = impact_function(m, m.contacts[d.reset.impact])
+            imp = impact_function(m, m.contacts[d.reset.impact], locked)
             dqp = imp(qp, dqp)[0]
         if d.reset.relabel:
             qp, dqp = m.relabel(qp, dqp)
         if d.reset.reframe is not None:
             qp, dqp = m.reframe(d.reset.reframe)(qp, dqp)
-        f = ca.Function(f"reset_{d.name}", [q, dq], [qp, dqp], ["q", "dq_minus"],
+        f = ca.Function(f"reset_{d.name}{'_locked' if locked else ''}", [q, dq], [qp, dqp],
+                        ["q", "dq_minus"],
                         ["q_plus", "dq_plus"])
         return Reset(d.reset.impact, d.reset.relabel, d.reset.reframe, f, imp)
 

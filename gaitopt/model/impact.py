@@ -20,21 +20,33 @@ from __future__ import annotations
 import math
 
 import casadi as ca
+import numpy as np
 
 from gaitopt.model.kinematics import rot
 
 
-def impact_function(model, contact) -> ca.Function:
-    """(q, dq_minus) -> (dq_plus, impulse) of a plastic impact enforcing ``contact``'s rows."""
+def impact_function(model, contact, locked: tuple[str, ...] = ()) -> ca.Function:
+    """(q, dq_minus) -> (dq_plus, impulse) of a plastic impact enforcing ``contact``'s rows.
+
+    ``locked``: coordinates held rigid through the impact (e.g. the rigid-human option): their
+    rows are added to the constraint matrix, so their post-impact rate is zero and the impulse
+    gains one entry (N*m*s) per locked joint, after the contact's entries."""
     from gaitopt.model.dynamics import linsolve
 
-    n, c = model.n_q, contact.n_c
+    n = model.n_q
     q, dqm = ca.MX.sym("q", n), ca.MX.sym("dq_minus", n)
     M = model.mass_matrix(q)
     A = contact.A(q)
+    if locked:
+        S = np.zeros((len(locked), n))
+        for i, name in enumerate(locked):
+            S[i, model.coordinates.index(name)] = 1.0
+        A = ca.vertcat(A, ca.DM(S))
+    c = A.shape[0]
     K = ca.vertcat(ca.horzcat(M, -A.T), ca.horzcat(A, ca.MX.zeros(c, c)))
     sol = linsolve(K, ca.vertcat(M @ dqm, ca.MX.zeros(c, 1)))
-    return ca.Function(f"impact_{contact.name}", [q, dqm], [sol[:n], sol[n:]],
+    tag = contact.name + ("_locked" if locked else "")
+    return ca.Function(f"impact_{tag}", [q, dqm], [sol[:n], sol[n:]],
                        ["q", "dq_minus"], ["dq_plus", "impulse"])
 
 

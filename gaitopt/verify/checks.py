@@ -8,7 +8,8 @@ Nothing here reads the NLP or IPOPT: a gait is re-checked from its stored arrays
   constrained dynamics; the end state is compared with the next node. Reported relative to each
   state component's range over the gait (max over components and intervals).
 * ``periodicity``: max |x(0) of the next domain - reset(x(end))| through the model's own reset
-  maps (impact solved by its KKT system, relabel, reframe).
+  maps (impact solved by its KKT system, relabel, reframe; with the rigid-human option the human
+  joints are locked through the impact).
 * ``guard``: max |g| of each domain's guard at its last node (and whether it is crossed downwards).
 * ``outputs``: max |y2| and |dy2| of the virtual constraints at every node.
 * ``contact``: worst violation (N) of the normal-force, friction-cone and centre-of-pressure limits
@@ -67,7 +68,7 @@ class GaitChecker:
     """Builds the batched Functions once per model; :meth:`check` runs on any gait."""
 
     def __init__(self, model, limits: CheckLimits = CheckLimits(), method: str = "hermite_simpson",
-                 ground_points: list[str] | None = None):
+                 ground_points: list[str] | None = None, locked: tuple[str, ...] = ()):
         self.model = model
         self.limits = limits
         self.method = method
@@ -78,6 +79,9 @@ class GaitChecker:
                     if hasattr(row, "point") and row.point not in ground_points:
                         ground_points.append(row.point)
         self.ground_points = ground_points
+        self.locked = tuple(locked)
+        self.resets = [model.hybrid.reset_with_locked(i, self.locked) if self.locked
+                       else d.reset for i, d in enumerate(model.hybrid)]
         self._maps: dict = {}
         self.weight = model.spec.total_mass * model.gravity
 
@@ -162,7 +166,7 @@ class GaitChecker:
         for i, (d_traj, d) in enumerate(zip(gait.domains, hyb)):
             nxt = gait.domains[(i + 1) % len(gait.domains)]
             qe, dqe = d_traj.q[:, -1], d_traj.dq[:, -1]
-            qp, dqp = call(d.reset.function, qe, dqe)
+            qp, dqp = call(self.resets[i].function, qe, dqe)
             per = max(per, float(np.max(np.abs(np.concatenate([qp, dqp]) - nxt.x_plus))))
             tau_e = m.B @ d_traj.u[:, -1] + m.B_human @ d_traj.v[:, -1]
             guard = max(guard, abs(float(call(d.guard.function, qe, dqe, tau_e))))

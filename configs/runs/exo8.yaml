@@ -11,12 +11,12 @@ gait:
   hip_point: hip
   outputs: {positions: [theta_a, theta_k, theta_h, theta_sk, theta_sa]}
   domains:
-    heel_contact: {n_intervals: 8, time_fraction: 0.15}
+    heel_contact: {n_intervals: 6, time_fraction: 0.15}
     flat_foot:
-      n_intervals: 16
+      n_intervals: 12
       time_fraction: 0.55
       outputs: {positions: [theta_k, theta_h, theta_sk, theta_sa], velocity: true}
-    toe_contact: {n_intervals: 12, time_fraction: 0.30}
+    toe_contact: {n_intervals: 8, time_fraction: 0.30}
   human_torque: zero
   cost: torque_squared
   step_duration_s: {min: 0.4, max: 1.0}

@@ -185,3 +185,16 @@ def test_cli_generate_bad_override_exits_2(tmp_path, capsys):
 def test_library_without_accepted_gaits_cannot_interpolate():
     with pytest.raises(GaitoptError, match="no accepted gait"):
         GaitLibrary([])
+
+
+@pytest.mark.parametrize("overrides", [
+    ["transcription.method=trapezoid", "transcription.n_intervals=40"],
+    ["gait.cost=cost_of_transport"],
+], ids=["trapezoid", "cost_of_transport"])
+def test_other_transcription_and_cost_solve_and_pass_the_checks(tmp_path, overrides):
+    out = tmp_path / "one.h5"
+    res = generate_library(RUN, out, overrides=overrides + ["library.speeds_mps=[0.5]",
+                                                            "checks.dynamics_tol=1.0e-2"])
+    assert len(res.sweep.gaits) == 1 and not res.sweep.failures, res.sweep.failures
+    g = res.sweep.gaits[0]
+    assert g.residuals["periodicity"] < 1e-6 and abs(g.speed - 0.5) < 1e-6

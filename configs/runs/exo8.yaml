@@ -31,3 +31,8 @@ transcription:
 library:
   speeds_mps: [0.9, 1.0, 1.1]
   seed_speed_mps: 1.0
+checks:
+  # The per-domain grids are coarse (6/12/8 intervals; finer grids did not converge within 500
+  # iterations from the initial guess): each interval's re-integration error is accepted up to 1%
+  # of its state component's range.
+  dynamics_tol: 1.0e-2

@@ -109,18 +109,29 @@ def plot_library(model, lib, stem, *, speeds=None) -> list[Path]:
     frames = 9
     qs = []
     t0 = 0.0
-    for d in g.domains:
+    shift = np.zeros(2)  # origin of each domain's frame in the first domain's frame
+    for j, d in enumerate(g.domains):
         for i in range(d.q.shape[1]):
-            qs.append((t0 + d.t[i], d.q[:, i]))
+            qq = d.q[:, i].copy()
+            if model.spec.base.type == "floating":
+                qq[:2] += shift
+            qs.append((t0 + d.t[i], qq))
         t0 += d.duration
+        reset = model.hybrid[j].reset
+        if reset.reframe and j < len(g.domains) - 1:
+            qe = d.q[:, -1]
+            if reset.relabel:
+                qe = call(model.relabel, qe, d.dq[:, -1])[0]
+            shift = shift + call(model.point_position(reset.reframe), qe)
     picks = np.linspace(0, len(qs) - 1, frames).round().astype(int)
     for n, i in enumerate(picks):
         q = qs[i][1].copy()
         offset = 0.55 * n
-        if model.spec.base.type == "floating":
-            q[0] += offset
+        if model.spec.base.type == "floating":  # spread along the ground line
+            q[0] += offset * np.cos(g.slope)
+            q[1] += offset * np.sin(g.slope)
         draw_model(model, q, ax, labels=False)
-    xs = np.array([-0.6, 0.55 * frames + 0.4])
+    xs = np.array([-0.6, (0.55 * frames + 0.4) * np.cos(g.slope)])
     ax.plot(xs, np.tan(g.slope) * xs, color=style.GROUND, lw=2)
     ax.set_aspect("equal")
     ax.set_title(f"{model.name}: one step at {g.speed_target:.2f} m/s (L = {g.step_length:.2f} m,"

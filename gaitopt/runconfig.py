@@ -66,7 +66,10 @@ class Gait(_Strict):
     hip_point: str = "hip"
     outputs: Outputs = Outputs()
     domains: dict[str, DomainOptions] = Field(default_factory=dict)
-    cost: Literal["torque_squared", "cost_of_transport"] = "torque_squared"
+    cost: Literal["torque_squared", "cost_of_transport"] = Field(
+        "torque_squared", description="torque_squared: int |u|^2 + human_weight |v|^2 dt (N^2 m^2 "
+        "s); cost_of_transport: int sum_j |dq_j tau_j| dt / (m g L), |.| smoothed as "
+        "sqrt(x^2 + 1e-4)")
     human_weight: float = Field(1.0, ge=0, description="weight of human torques in the cost")
     human_torque: Literal["free", "zero"] = Field("free", description="zero: the exoskeleton "
                                                   "supplies all joint torque (passive user)")
@@ -108,7 +111,7 @@ class Solver(_Strict):
     warm_start: bool = True
     mu_init_warm: float = Field(1e-4, gt=0, description="barrier parameter a warm start "
                                 "begins with")
-    warm_max_iter: int = Field(100, ge=1, description="iterations a warm-started solve may take "
+    warm_max_iter: int = Field(40, ge=1, description="iterations a warm-started solve may take "
                                "before the sweep retries through an intermediate speed")
 
 

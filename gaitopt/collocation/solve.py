@@ -86,7 +86,7 @@ class GaitSolver:
 
     def __init__(self, nlp: GaitNLP, *, max_iter: int = 500, tol: float = 1e-8,
                  constr_viol_tol: float = 1e-8, print_level: int = 0, mu_init_warm: float = 1e-4,
-                 warm_max_iter: int = 100):
+                 warm_max_iter: int = 40):
         self.nlp = nlp
         self.max_iter = max_iter
         base = {"ipopt.max_iter": max_iter, "ipopt.tol": tol,

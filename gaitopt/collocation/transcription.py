@@ -325,6 +325,10 @@ class GaitNLP:
             K = self.grids[-1].n_nodes
             vsw = vel_fn(prob.swing_point)(last["q"][:, K - 1], last["dq"][:, K - 1])
             G.add("retraction", ca.dot(tvec, vsw), lb=-np.inf, ub=0.0)
+        if gait.cost == "cost_of_transport":
+            # positive mechanical work per weight and distance: int sum |dq_j tau_j| dt / (m g L)
+            weight = m.spec.total_mass * m.gravity
+            cost = cost / (weight * ca.fmax(step, 1e-3))
         self.f = cost
         self.step_length_expr = step
         self.total_time_expr = total_T

@@ -179,6 +179,13 @@ def cmd_library_export(args) -> int:
     from gaitopt.library.io import export_mat, read_library
 
     lib = read_library(args.file)
+    if args.speeds:
+        wanted = [_float("--speeds", f"[{i}]", v) for i, v in enumerate(args.speeds.split(","))]
+        missing = [v for v in wanted if not any(abs(g.speed_target - v) < 1e-9 for g in lib.gaits)]
+        if missing:
+            raise ConfigError.single("--speeds", "", "no gait at these speeds", value=missing,
+                                     allowed=", ".join(f"{g.speed_target:g}" for g in lib.gaits))
+        lib.gaits = [g for g in lib.gaits if any(abs(g.speed_target - v) < 1e-9 for v in wanted)]
     out = args.output or Path(args.file).with_suffix(".mat")
     export_mat(out, lib)
     print(f"wrote {out}")
@@ -226,6 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
     lp.set_defaults(func=cmd_library_plot)
     le = lsub.add_parser("export-mat", help="MATLAB .mat file for FROST users")
     le.add_argument("file", type=Path)
+    le.add_argument("--speeds", help="export only the gaits at these comma-separated speeds")
     le.add_argument("-o", "--output", type=Path)
     le.set_defaults(func=cmd_library_export)
     return p

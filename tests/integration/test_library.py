@@ -172,6 +172,11 @@ def test_cli_generate_show_plot_export(small_library, tmp_path, capsys):
     from scipy.io import loadmat
     m = loadmat(mat)
     assert m["gaits"].size == 3
+    one = tmp_path / "one.mat"
+    assert main(["library", "export-mat", str(small_library.path), "--speeds", "0.5", "-o",
+                 str(one)]) == 0
+    assert loadmat(one)["gaits"].size == 1
+    assert main(["library", "export-mat", str(small_library.path), "--speeds", "0.45"]) == 2
 
 
 def test_cli_generate_bad_override_exits_2(tmp_path, capsys):

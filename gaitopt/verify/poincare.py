@@ -1,0 +1,151 @@
+"""Poincaré analysis of a gait's closed loop: fixed point and eigenvalues of the linearised map.
+
+The section is the last domain's guard (pre-impact states x^-), restricted to that domain's contact
+manifold. A chart of it: the coordinates and rates that the contact does not fix (the contact rows
+are solved for the first base coordinates and rates), less one coordinate eliminated by the guard
+(the one the guard depends on most), so its dimension is 2 (n_q - n_c) - 1. The Jacobian of
+P: x^-_k -> x^-_{k+1} in that chart is taken by central finite differences; the fixed point by
+Newton's method on P(x) - x started from the gait's own x^-. The gait is locally exponentially
+stable iff every eigenvalue lies inside the unit circle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from gaitopt.numeric import call
+
+
+def fd_jacobian(f: Callable[[np.ndarray], np.ndarray], xi: np.ndarray, step: float) -> np.ndarray:
+    """Central finite-difference Jacobian of ``f`` at ``xi`` (any map R^m -> R^m)."""
+    cols = []
+    for j in range(xi.size):
+        e = np.zeros_like(xi)
+        e[j] = step
+        cols.append((f(xi + e) - f(xi - e)) / (2 * step))
+    return np.column_stack(cols)
+
+
+@dataclass
+class PoincareResult:
+    fixed_point: np.ndarray         # x^- (2 n_q,)
+    residual: float                 # max |P(x*) - x*| in chart coordinates
+    jacobian: np.ndarray            # (m, m) in chart coordinates
+    eigenvalues: np.ndarray         # (m,) complex
+    newton_iterations: int
+
+    @property
+    def spectral_radius(self) -> float:
+        return float(np.max(np.abs(self.eigenvalues)))
+
+    @property
+    def stable(self) -> bool:
+        return self.spectral_radius < 1.0
+
+
+class GuardChart:
+    """Chart of the pre-impact section of the last domain of ``model`` around ``x_ref``."""
+
+    def __init__(self, model, x_ref: np.ndarray, slope: float = 0.0):
+        self.model = model
+        n = model.n_q
+        self.n = n
+        d = model.hybrid[len(model.hybrid) - 1]
+        self.domain = d
+        c = d.contact
+        self.c = c
+        self.n_c = c.n_c
+        if model.spec.base.type != "floating" or self.n_c > 3:
+            raise ValueError("the chart solves the contact rows for the floating-base coordinates")
+        self.a_ref = np.atleast_1d(call(c.constraint, x_ref[:n]))
+        self.x_ref = np.array(x_ref, float)
+        free_q = list(range(self.n_c, n))
+        free_dq = [n + i for i in range(self.n_c, n)]
+        self.free = free_q + free_dq
+        # eliminate the free coordinate the guard depends on most
+        g0 = self._guard(self.x_ref)
+        sens = []
+        for j in self.free:
+            e = np.zeros(2 * n)
+            e[j] = 1e-6
+            sens.append(abs(self._guard(self._complete(self.x_ref + e)) - g0))
+        self.eliminated = self.free[int(np.argmax(sens))]
+        self.chart = [j for j in self.free if j != self.eliminated]
+
+    @property
+    def dim(self) -> int:
+        return len(self.chart)
+
+    def _guard(self, x) -> float:
+        n = self.n
+        return float(call(self.domain.guard.function, x[:n], x[n:], np.zeros(n)))
+
+    def _complete(self, x: np.ndarray) -> np.ndarray:
+        """Solve the contact rows for the first base coordinates and rates."""
+        n, k = self.n, self.n_c
+        x = x.copy()
+        for _ in range(20):
+            r = np.atleast_1d(call(self.c.constraint, x[:n])) - self.a_ref
+            if np.max(np.abs(r)) < 1e-13:
+                break
+            A = np.atleast_2d(call(self.c.A, x[:n]))
+            x[:k] -= np.linalg.solve(A[:, :k], r)
+        A = np.atleast_2d(call(self.c.A, x[:n]))
+        x[n:n + k] = -np.linalg.solve(A[:, :k], A[:, k:] @ x[n + k:])
+        return x
+
+    def to_state(self, xi: np.ndarray) -> np.ndarray:
+        """Chart coordinates -> a full pre-impact state on the section."""
+        x = self.x_ref.copy()
+        x[self.chart] = xi
+        j = self.eliminated
+        for _ in range(30):
+            x = self._complete(x)
+            g = self._guard(x)
+            if abs(g) < 1e-12:
+                break
+            e = np.zeros_like(x)
+            h = 1e-7
+            e[j] = h
+            dg = (self._guard(self._complete(x + e)) - g) / h
+            x[j] -= g / dg
+        return self._complete(x)
+
+    def from_state(self, x: np.ndarray) -> np.ndarray:
+        return np.asarray(x, float)[self.chart]
+
+
+def analyse(simulator, *, step: float = 1e-5, newton_tol: float = 1e-9,
+            max_newton: int = 5, refine: bool = False) -> PoincareResult:
+    """Fixed point and linearised Poincaré map of ``simulator``'s gait (HybridSimulator).
+
+    Newton reuses the Jacobian taken at the gait's own x^- (the fixed point of the simulated
+    closed loop differs from it only by the collocation error); ``refine=True`` takes the
+    Jacobian again at the fixed point."""
+    model = simulator.model
+    n = model.n_q
+    last = model.hybrid[len(model.hybrid) - 1]
+    chart = GuardChart(model, simulator.gait.x_minus, simulator.gait.slope)
+
+    def P(xi: np.ndarray) -> np.ndarray:
+        x = chart.to_state(xi)
+        qp, dqp = call(last.reset.function, x[:n], x[n:])
+        r = simulator.run(np.concatenate([qp, dqp]), steps=1)
+        if r.fell:
+            raise RuntimeError(f"the closed loop fell during the Poincaré map: {r.reason}")
+        return chart.from_state(r.x_minus[0])
+
+    xi = chart.from_state(chart.to_state(chart.from_state(simulator.gait.x_minus)))
+    J = fd_jacobian(P, xi, step)
+    it = 0
+    res = np.max(np.abs(P(xi) - xi))
+    while res > newton_tol and it < max_newton:
+        xi = xi - np.linalg.solve(J - np.eye(xi.size), P(xi) - xi)
+        it += 1
+        res = float(np.max(np.abs(P(xi) - xi)))
+    if it and refine:
+        J = fd_jacobian(P, xi, step)
+    return PoincareResult(chart.to_state(xi), float(res), J, np.linalg.eigvals(J), it)

@@ -192,6 +192,32 @@ def cmd_library_export(args) -> int:
     return EXIT_OK
 
 
+def cmd_verify(args) -> int:
+    from gaitopt.verify.controller import Gains
+    from gaitopt.verify.report import plot_eigenvalues, verify_library
+
+    speeds = None
+    if args.speeds:
+        speeds = [_float("--speeds", f"[{i}]", v) for i, v in enumerate(args.speeds.split(","))]
+
+    def progress(i, n, c):
+        print(f"[{i}/{n}] v={c.speed:.3f} m/s{' (interpolated)' if c.interpolated else ''}: "
+              + (f"rho={c.spectral_radius:.4f} {'stable' if c.stable else 'UNSTABLE'}"
+                 if not c.reason else f"FAILED ({c.reason})"), file=sys.stderr, flush=True)
+
+    certs = verify_library(args.file, speeds=speeds, steps=args.steps,
+                           gains=Gains(eps=args.eps), progress=progress)
+    print(f"{'speed m/s':>9} {'interp':>6} {'fixed-pt res':>12} {'rho':>8}  stable")
+    for c in certs:
+        print(f"{c.speed:9.3f} {('yes' if c.interpolated else 'no'):>6} "
+              f"{c.fixed_point_residual:12.2e} {c.spectral_radius:8.4f}  "
+              f"{'yes' if c.stable else 'NO ' + c.reason}")
+    png = plot_eigenvalues(certs, Path(args.file).with_name(Path(args.file).stem
+                                                            + "_eigenvalues.png"))
+    print(f"wrote the certificate into {args.file} and {png}")
+    return EXIT_OK if all(c.stable for c in certs) else EXIT_FAILED
+
+
 # -------------------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="gaitopt", description="HZD gaits for bipeds and human-exoskeleton systems")
@@ -219,6 +245,13 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--no-resume", action="store_true", help="ignore a checkpoint of an "
                      "interrupted run")
     gen.set_defaults(func=cmd_generate)
+
+    ver = sub.add_parser("verify", help="closed-loop Poincaré certificate of a library's gaits")
+    ver.add_argument("file", type=Path)
+    ver.add_argument("--speeds", help="also verify these interpolated speeds (comma-separated)")
+    ver.add_argument("--steps", type=int, default=3, help="steps simulated before the analysis")
+    ver.add_argument("--eps", type=float, default=20.0, help="output gain eps (1/s)")
+    ver.set_defaults(func=cmd_verify)
 
     lib = sub.add_parser("library", help="inspect, plot or export a gait library")
     lsub = lib.add_subparsers(dest="action", required=True, parser_class=_Parser)

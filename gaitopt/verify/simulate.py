@@ -49,6 +49,7 @@ class Limits:
     friction_coefficient: float = 0.7
     time_factor: float = 3.0               # a domain may last this many times the gait's
     min_step_fraction: float = 0.25        # a shorter step than this fraction is a stumble
+    joint_limit_tolerance: float = 0.02    # rad beyond a joint limit (gaits may ride on one)
 
 
 class HybridSimulator:
@@ -91,7 +92,8 @@ class HybridSimulator:
             s = ctl.outs.s(q, ca.DM(d_traj.beta))
             nb = len(model.spec.base.coordinates)
             lim = model.joint_limits
-            margins = ca.vertcat(q[nb:] - ca.DM(lim[:, 0]), ca.DM(lim[:, 1]) - q[nb:])
+            tol = limits.joint_limit_tolerance
+            margins = ca.vertcat(q[nb:] - ca.DM(lim[:, 0]) + tol, ca.DM(lim[:, 1]) + tol - q[nb:])
             events = ca.vertcat(
                 d.guard.function(q, dq, tau),                               # 0: guard
                 ca.dot(nvec, hip) - self.min_hip,                           # 1: hip height

@@ -68,3 +68,25 @@ def test_finite_difference_jacobian_recovers_a_linear_map():
     np.testing.assert_allclose(J, A, atol=1e-9)
     np.testing.assert_allclose(np.sort(np.abs(np.linalg.eigvals(J))),
                                np.sort(np.abs(np.linalg.eigvals(A))), atol=1e-8)
+
+
+def test_verify_cli_writes_the_certificate_and_keeps_the_gaits(tmp_path, capsys):
+    from gaitopt.cli import main
+    from gaitopt.library.io import read_library
+
+    out = tmp_path / "two.h5"
+    generate_library(RUN, out, overrides=["library.speeds_mps=[0.45, 0.5]",
+                                           "library.seed_speed_mps=0.5"])
+    before = read_library(out)
+    rc = main(["verify", str(out), "--speeds", "0.475", "--steps", "1"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    after = read_library(out)
+    assert len(after.gaits) == 2
+    for a, b in zip(before.gaits, after.gaits):
+        assert np.array_equal(a.domains[0].q, b.domains[0].q)
+    ver = after.verification
+    assert ver is not None and {"0", "1", "2"} <= set(ver)
+    assert bool(ver["2"]["interpolated"]) and ver["2"]["spectral_radius"] < 1.0
+    assert (tmp_path / "two_eigenvalues.png").exists()
+    assert "0.475" in text

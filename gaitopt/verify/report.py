@@ -1,0 +1,113 @@
+"""``verify_library``: closed-loop certificate of every library gait and of interpolated speeds.
+
+For each gait the hybrid closed loop is simulated under the centralised HZD controller, the fixed
+point of the Poincaré map on the pre-impact guard is found and the eigenvalues of its linearisation
+are computed (:mod:`gaitopt.verify.poincare`). The results are written into the library file under
+``verification/`` (atomically, everything else kept) and drawn against the unit circle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gaitopt.config import parse_yaml
+from gaitopt.library.interpolate import GaitLibrary
+from gaitopt.library.io import read_library, write_library
+from gaitopt.model import build_model, parse_model_spec
+from gaitopt.verify.controller import Gains
+from gaitopt.verify.poincare import analyse
+from gaitopt.verify.simulate import HybridSimulator
+
+
+@dataclass
+class Certificate:
+    speed: float
+    slope: float
+    interpolated: bool
+    fixed_point_residual: float
+    spectral_radius: float
+    eigenvalues: np.ndarray
+    stable: bool
+    steps_walked: int
+    reason: str = ""
+
+
+def verify_gait(model, gait, gains: Gains, steps: int) -> Certificate:
+    sim = HybridSimulator(model, gait, gains)
+    run = sim.run(steps=steps)
+    interp = gait.status == "INTERPOLATED"
+    if run.fell:
+        return Certificate(gait.speed_target, gait.slope, interp, np.nan, np.nan,
+                           np.zeros(0, complex), False, run.completed_steps, run.reason)
+    try:
+        res = analyse(sim)
+    except RuntimeError as exc:
+        return Certificate(gait.speed_target, gait.slope, interp, np.nan, np.nan,
+                           np.zeros(0, complex), False, run.completed_steps, str(exc))
+    return Certificate(gait.speed_target, gait.slope, interp, res.residual,
+                       res.spectral_radius, res.eigenvalues, res.stable, run.completed_steps)
+
+
+def verify_library(path, *, speeds: list[float] | None = None, steps: int = 3,
+                   gains: Gains = Gains(), progress=None) -> list[Certificate]:
+    """Certify every gait of the library file and the interpolated ``speeds``; write the results
+    into the file's ``verification`` group."""
+    path = Path(path)
+    lib = read_library(path)
+    model = build_model(parse_model_spec(parse_yaml(lib.model_yaml, path), path))
+    items = list(lib.gaits)
+    if speeds:
+        for slope in sorted({round(g.slope, 12) for g in lib.gaits}):
+            glib = GaitLibrary(lib.gaits, slope=slope)
+            items += [glib.at(v) for v in speeds]
+    certs = []
+    for i, g in enumerate(items):
+        c = verify_gait(model, g, gains, steps)
+        certs.append(c)
+        if progress:
+            progress(i + 1, len(items), c)
+    ver = {"method": "centralised IO-linearising HZD controller; Poincare section on the last "
+                     "guard; central finite differences on a chart of the section",
+           "eps": gains.eps, "kbar_p": gains.kbar_p, "steps": steps}
+    for i, c in enumerate(certs):
+        ver[str(i)] = {"speed_mps": c.speed, "slope_rad": c.slope,
+                       "interpolated": bool(c.interpolated),
+                       "fixed_point_residual": c.fixed_point_residual,
+                       "spectral_radius": c.spectral_radius, "stable": bool(c.stable),
+                       "steps_walked": c.steps_walked, "reason": c.reason,
+                       "eigenvalues_real": np.real(c.eigenvalues),
+                       "eigenvalues_imag": np.imag(c.eigenvalues)}
+    lib.verification = ver
+    write_library(path, lib, base_type=model.spec.base.type)
+    return certs
+
+
+def plot_eigenvalues(certs: list[Certificate], path) -> Path:
+    from matplotlib import cm
+
+    from gaitopt.viz import style
+
+    fig, ax = style.new_figure(5.5, 5.5)
+    th = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(np.cos(th), np.sin(th), "k-", lw=1)
+    speeds = np.array([c.speed for c in certs]) if certs else np.zeros(1)
+    lo, hi = speeds.min(), max(speeds.max(), speeds.min() + 1e-9)
+    for c in certs:
+        col = cm.viridis(0.05 + 0.85 * (c.speed - lo) / (hi - lo))
+        ax.plot(np.real(c.eigenvalues), np.imag(c.eigenvalues), "x" if c.interpolated else "o",
+                color=col, ms=6, label=f"{c.speed:.3f} m/s" + (" (interp.)" if c.interpolated
+                                                               else ""))
+    ax.set_aspect("equal")
+    ax.set_xlim(-1.2, 1.2)
+    ax.set_ylim(-1.2, 1.2)
+    ax.grid(alpha=0.3)
+    ax.set_xlabel("Re")
+    ax.set_ylabel("Im")
+    ax.set_title("Poincaré eigenvalues and the unit circle")
+    ax.legend(fontsize=7, loc="lower left", ncol=2)
+    path = Path(path)
+    style.save(fig, path)
+    return path

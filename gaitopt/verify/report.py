@@ -8,6 +8,7 @@ are computed (:mod:`gaitopt.verify.poincare`). The results are written into the 
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +20,7 @@ from gaitopt.library.io import read_library, write_library
 from gaitopt.model import build_model, parse_model_spec
 from gaitopt.verify.controller import Gains
 from gaitopt.verify.poincare import analyse
-from gaitopt.verify.simulate import HybridSimulator
+from gaitopt.verify.simulate import HybridSimulator, Limits
 
 
 @dataclass
@@ -35,8 +36,8 @@ class Certificate:
     reason: str = ""
 
 
-def verify_gait(model, gait, gains: Gains, steps: int) -> Certificate:
-    sim = HybridSimulator(model, gait, gains)
+def verify_gait(model, gait, gains: Gains, steps: int, limits: Limits = Limits()) -> Certificate:
+    sim = HybridSimulator(model, gait, gains, limits)
     run = sim.run(steps=steps)
     interp = gait.status == "INTERPOLATED"
     if run.fell:
@@ -58,6 +59,9 @@ def verify_library(path, *, speeds: list[float] | None = None, steps: int = 3,
     path = Path(path)
     lib = read_library(path)
     model = build_model(parse_model_spec(parse_yaml(lib.model_yaml, path), path))
+    # admissibility as the gaits were designed: the run's friction coefficient
+    mu = json.loads(lib.config_json).get("gait", {}).get("friction_coefficient", 0.7)
+    limits = Limits(friction_coefficient=float(mu))
     items = list(lib.gaits)
     if speeds:
         for slope in sorted({round(g.slope, 12) for g in lib.gaits}):
@@ -65,7 +69,7 @@ def verify_library(path, *, speeds: list[float] | None = None, steps: int = 3,
             items += [glib.at(v) for v in speeds]
     certs = []
     for i, g in enumerate(items):
-        c = verify_gait(model, g, gains, steps)
+        c = verify_gait(model, g, gains, steps, limits)
         certs.append(c)
         if progress:
             progress(i + 1, len(items), c)

@@ -50,6 +50,7 @@ class Limits:
     time_factor: float = 3.0               # a domain may last this many times the gait's
     min_step_fraction: float = 0.25        # a shorter step than this fraction is a stumble
     joint_limit_tolerance: float = 0.02    # rad beyond a joint limit (gaits may ride on one)
+    contact_tolerance: float = 2e-3        # of the body weight, on the normal force and friction
 
 
 class HybridSimulator:
@@ -94,11 +95,12 @@ class HybridSimulator:
             lim = model.joint_limits
             tol = limits.joint_limit_tolerance
             margins = ca.vertcat(q[nb:] - ca.DM(lim[:, 0]) + tol, ca.DM(lim[:, 1]) + tol - q[nb:])
+            ftol = limits.contact_tolerance * model.spec.total_mass * model.gravity
             events = ca.vertcat(
                 d.guard.function(q, dq, tau),                               # 0: guard
                 ca.dot(nvec, hip) - self.min_hip,                           # 1: hip height
-                Fn,                                                         # 2: unilateral
-                limits.friction_coefficient * Fn - ca.fabs(Ft),             # 3: friction
+                Fn + ftol,                                                  # 2: unilateral
+                limits.friction_coefficient * Fn - ca.fabs(Ft) + ftol,      # 3: friction
                 s + limits.phase_margin,                                    # 4: phase low
                 1 + limits.phase_margin - s,                                # 5: phase high
                 ca.mmin(margins))                                           # 6: joint limits

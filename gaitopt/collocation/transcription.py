@@ -302,7 +302,7 @@ class GaitNLP:
             starts.append(X[:, 0])
             ends.append(ca.vertcat(q_plus, dq_plus))
             total_T += T
-            self._vars.append(dict(T=T, q=Q, dq=DQ, u=U, v=V, ddq=DDQ, lam=LAM))
+            self._vars.append(dict(q=Q, dq=DQ))
         # (d) continuity between domains and periodicity
         nd = len(prob.domains)
         for i in range(nd):
@@ -331,7 +331,6 @@ class GaitNLP:
             cost = cost / (weight * ca.fmax(step, 1e-3))
         self.f = cost
         self.step_length_expr = step
-        self.total_time_expr = total_T
 
     def _angle_implied(self, d, impact_contact) -> bool:
         """True when two points of the struck link are already on the ground at the guard (the
@@ -344,23 +343,11 @@ class GaitNLP:
 
     def _foot_extent(self, plan) -> tuple[float, float]:
         """Admissible centre-of-pressure offsets (m) along the sole from the contact point."""
-        m = self.model
-        d = plan.domain
-        c = d.contact
-        spec = m.spec
-        foot = c.angle_link
-        pts = spec.links[foot].points
-        ref = np.array(pts[c.point].value)
-        along = []
-        for name, pos in pts.items():
-            if name == c.point:
-                continue
-            along.append(float(np.dot(np.array(pos.value) - ref, [1.0, 0.0])))
-        toe = max(along) if along else 0.0
+        back, toe = plan.domain.contact.foot_span()
+        if plan.domain.guard.kind == "cop_reaches":
+            return back, toe  # the guard ends the domain when the COP reaches the toe
         margin = self.problem.gait.zmp_margin_m
-        if d.guard.kind == "cop_reaches":
-            return 0.0, toe  # the guard ends the domain when the COP reaches the toe
-        return margin, toe - margin
+        return back + margin, toe - margin
 
     # ----------------------------------------------------------------------------- queries
     def nlp_dict(self) -> dict:

@@ -121,5 +121,15 @@ class ContactMode:
         normal, _ = self.normal_tangent(lam)
         return lam[self.row_names.index(f"{self.angle_link}.angle")] / normal
 
+    def foot_span(self) -> tuple[float, float]:
+        """(back, front) extent (m) of a flat foot's sole measured along the foot frame's x axis
+        from the constrained point: the range the centre of pressure may take."""
+        if self.angle_link is None:
+            raise ValueError(f"contact {self.name!r} has no angle constraint (not flat_foot)")
+        pts = self.model.spec.links[self.angle_link].points
+        ref = pts[self.point].value[0]
+        along = [p.value[0] - ref for name, p in pts.items() if name != self.point]
+        return min(0.0, min(along, default=0.0)), max(along, default=0.0)
+
     def __repr__(self) -> str:
         return f"ContactMode({self.name!r}, kind={self.kind!r}, rows={self.row_names})"

@@ -189,7 +189,7 @@ class GaitChecker:
         viol = np.maximum(viol, np.abs(Ft) - lim.friction_coefficient * Fn)
         if c.angle_link is not None:
             Mz = lam[c.row_names.index(f"{c.angle_link}.angle"), :]
-            lo, hi = _foot_span(self.model, c)
+            lo, hi = c.foot_span()
             viol = np.maximum(viol, np.maximum(lo * Fn - Mz, Mz - hi * Fn))
         return float(viol.max(initial=0.0))
 
@@ -209,13 +209,6 @@ class GaitChecker:
             return False, "check failed: " + ", ".join(
                 f"{f}={residuals[f]:.3g}" for f in failed)
         return True, ""
-
-
-def _foot_span(model, c) -> tuple[float, float]:
-    pts = model.spec.links[c.angle_link].points
-    ref = np.array(pts[c.point].value)
-    along = [float(np.array(p.value)[0] - ref[0]) for name, p in pts.items() if name != c.point]
-    return min(0.0, min(along, default=0.0)), max(along, default=0.0)
 
 
 def _outputs(model, d_traj, d):

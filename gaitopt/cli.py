@@ -142,7 +142,10 @@ def cmd_generate(args) -> int:
     print(f"wrote {res.path}: {len(sw.gaits)} gaits accepted, {len(sw.failures)} failed"
           + (f", {res.resumed} reused from a checkpoint" if res.resumed else "")
           + f" ({res.wall_time_s:.2f} s, NLP build {sw.build_time_s:.2f} s)")
-    return EXIT_OK if res.all_accepted else EXIT_FAILED
+    rc = EXIT_OK if res.all_accepted else EXIT_FAILED
+    if args.verify and sw.gaits:
+        rc = max(rc, _verify(res.path, None, args.verify_steps, args.eps))
+    return rc
 
 
 def cmd_library_show(args) -> int:
@@ -193,29 +196,98 @@ def cmd_library_export(args) -> int:
 
 
 def cmd_verify(args) -> int:
-    from gaitopt.verify.controller import Gains
-    from gaitopt.verify.report import plot_eigenvalues, verify_library
-
     speeds = None
     if args.speeds:
         speeds = [_float("--speeds", f"[{i}]", v) for i, v in enumerate(args.speeds.split(","))]
+    if args.steps < 1:
+        raise ConfigError.single("--steps", "", "must be at least 1", value=args.steps,
+                                 allowed="an integer >= 1")
+    return _verify(args.file, speeds, args.steps, args.eps, args.jacobian)
+
+
+def _verify(path, speeds, steps, eps, jacobian="variational") -> int:
+    """Certify a library file (table on stdout, eigenvalue plot next to it)."""
+    import time
+
+    from gaitopt.verify.controller import Gains
+    from gaitopt.verify.report import plot_eigenvalues, verify_library
+
+    if not eps > 0:
+        raise ConfigError.single("--eps", "", "the output gain must be positive", value=eps,
+                                 allowed="a number > 0 (1/s)")
+    t0 = time.perf_counter()
 
     def progress(i, n, c):
         print(f"[{i}/{n}] v={c.speed:.3f} m/s{' (interpolated)' if c.interpolated else ''}: "
               + (f"rho={c.spectral_radius:.4f} {'stable' if c.stable else 'UNSTABLE'}"
-                 if not c.reason else f"FAILED ({c.reason})"), file=sys.stderr, flush=True)
+                 if not c.reason else f"FAILED ({c.reason})")
+              + f"  {time.perf_counter() - t0:6.2f} s", file=sys.stderr, flush=True)
 
-    certs = verify_library(args.file, speeds=speeds, steps=args.steps,
-                           gains=Gains(eps=args.eps), progress=progress)
+    certs = verify_library(path, speeds=speeds, steps=steps, gains=Gains(eps=eps),
+                           progress=progress, jacobian=jacobian)
     print(f"{'speed m/s':>9} {'interp':>6} {'fixed-pt res':>12} {'rho':>8}  stable")
     for c in certs:
         print(f"{c.speed:9.3f} {('yes' if c.interpolated else 'no'):>6} "
               f"{c.fixed_point_residual:12.2e} {c.spectral_radius:8.4f}  "
               f"{'yes' if c.stable else 'NO ' + c.reason}")
-    png = plot_eigenvalues(certs, Path(args.file).with_name(Path(args.file).stem
-                                                            + "_eigenvalues.png"))
-    print(f"wrote the certificate into {args.file} and {png}")
+    png = plot_eigenvalues(certs, Path(path).with_name(Path(path).stem + "_eigenvalues.png"))
+    print(f"wrote the certificate into {path} and {png} ({time.perf_counter() - t0:.2f} s)")
     return EXIT_OK if all(c.stable for c in certs) else EXIT_FAILED
+
+
+def cmd_simulate(args) -> int:
+    import json
+
+    from gaitopt.config import parse_yaml
+    from gaitopt.library.interpolate import GaitLibrary
+    from gaitopt.library.io import read_library
+    from gaitopt.model import build_model, parse_model_spec
+    from gaitopt.verify.controller import Gains
+    from gaitopt.verify.simulate import HybridSimulator, Limits
+    from gaitopt.verify.trajectory import (animate, parse_perturbation, plot_simulation,
+                                           project_to_contact, write_trajectory)
+
+    if args.steps < 1:
+        raise ConfigError.single("--steps", "", "must be at least 1", value=args.steps,
+                                 allowed="an integer >= 1")
+    if not args.eps > 0:
+        raise ConfigError.single("--eps", "", "the output gain must be positive", value=args.eps,
+                                 allowed="a number > 0 (1/s)")
+    lib = read_library(args.file)
+    model = build_model(parse_model_spec(parse_yaml(lib.model_yaml, args.file), args.file))
+    slopes = sorted({round(g.slope, 12) for g in lib.gaits if g.accepted})
+    slope = slopes[0] if args.slope is None else args.slope
+    glib = GaitLibrary(lib.gaits, slope=slope)
+    gait = glib.at(args.speed)
+    mu = json.loads(lib.config_json).get("gait", {}).get("friction_coefficient", 0.7)
+    limits = Limits(friction_coefficient=float(mu))
+    sim = HybridSimulator(model, gait, Gains(eps=args.eps), limits)
+    dx = parse_perturbation(model, args.perturb)
+    x0 = project_to_contact(model, model.hybrid[0], gait.x_plus + dx, gait.x_plus)
+    res = sim.run(x0, steps=args.steps)
+    stem = args.output or Path("simulations") / f"{Path(args.file).stem}_v{args.speed:.3f}"
+    stem = Path(stem)
+    h5 = write_trajectory(stem.with_suffix(".h5"), model, gait, res,
+                          {"library": str(args.file), "speed_mps": args.speed,
+                           "slope_rad": slope, "eps": args.eps,
+                           "perturbation": args.perturb or ""})
+    print(f"wrote {h5}")
+    for p in plot_simulation(model, gait, res, sim, stem):
+        print(f"wrote {p}")
+    if not args.no_animation:
+        anim_path = args.animation or stem.with_suffix(".gif")
+        print(f"wrote {animate(model, gait, res, anim_path)}")
+    from gaitopt.verify.trajectory import world_track
+
+    tr = world_track(model, gait, res)
+    speeds = ", ".join(f"{v:.3f}" for v in tr.hip_speed)
+    print(f"{res.completed_steps}/{args.steps} steps at v={args.speed:.3f} m/s"
+          + (f" ({'interpolated' if gait.status == 'INTERPOLATED' else 'library'} gait)")
+          + f"; hip speed per step (m/s): {speeds}")
+    if res.fell:
+        print(f"FELL: {res.reason}")
+        return EXIT_FAILED
+    return EXIT_OK
 
 
 # -------------------------------------------------------------------------------------- main
@@ -244,6 +316,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override a run-file key, e.g. transcription.n_intervals=30")
     gen.add_argument("--no-resume", action="store_true", help="ignore a checkpoint of an "
                      "interrupted run")
+    gen.add_argument("--verify", action="store_true", help="certify the library after "
+                     "generating it (as 'gaitopt verify')")
+    gen.add_argument("--verify-steps", type=int, default=3, help="steps walked before the "
+                     "Poincaré analysis (with --verify)")
+    gen.add_argument("--eps", type=float, default=20.0, help="output gain eps (1/s) of the "
+                     "verifying controller (with --verify)")
     gen.set_defaults(func=cmd_generate)
 
     ver = sub.add_parser("verify", help="closed-loop Poincaré certificate of a library's gaits")
@@ -251,7 +329,26 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--speeds", help="also verify these interpolated speeds (comma-separated)")
     ver.add_argument("--steps", type=int, default=3, help="steps simulated before the analysis")
     ver.add_argument("--eps", type=float, default=20.0, help="output gain eps (1/s)")
+    ver.add_argument("--jacobian", choices=["variational", "fd"], default="variational",
+                     help="DP from the variational equations with saltation (default) or "
+                     "central finite differences")
     ver.set_defaults(func=cmd_verify)
+
+    sim = sub.add_parser("simulate", help="closed-loop run of a gait: HDF5 trajectory, plots "
+                         "and an animation")
+    sim.add_argument("file", type=Path, help="gait library (HDF5)")
+    sim.add_argument("--speed", type=float, required=True, help="m/s; between library speeds "
+                     "the gait is interpolated (eqs. 15-16)")
+    sim.add_argument("--slope", type=float, help="rad (default: the library's first slope)")
+    sim.add_argument("--steps", type=int, default=10)
+    sim.add_argument("--perturb", help="initial-state increments, e.g. "
+                     "q.torso_pitch=0.05,dq.stance_hip=-0.3 (SI units)")
+    sim.add_argument("--eps", type=float, default=20.0, help="output gain eps (1/s)")
+    sim.add_argument("-o", "--output", type=Path, help="file stem (default: "
+                     "simulations/<library>_v<speed>)")
+    sim.add_argument("--animation", type=Path, help="animation path (.gif, or .mp4 with ffmpeg)")
+    sim.add_argument("--no-animation", action="store_true")
+    sim.set_defaults(func=cmd_simulate)
 
     lib = sub.add_parser("library", help="inspect, plot or export a gait library")
     lsub = lib.add_subparsers(dest="action", required=True, parser_class=_Parser)

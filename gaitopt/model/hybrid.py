@@ -29,6 +29,7 @@ class Guard:
     kind: str
     point: str
     function: ca.Function  # (q, dq, tau) -> g, scalar
+    of_force: ca.Function  # (q, lam) -> g, scalar: the same guard given the contact force
 
     def describe(self) -> str:
         if self.kind == "point_height":
@@ -79,7 +80,7 @@ class HybridModel:
         self.domains: list[DomainModel] = []
         for i, d in enumerate(spec.domains):
             contact = model.contacts[d.contact]
-            guard = Guard(d.guard.kind, d.guard.point, self._guard_function(d, contact))
+            guard = Guard(d.guard.kind, d.guard.point, *self._guard_function(d, contact))
             reset = self._reset(d)
             self.domains.append(DomainModel(i, d.name, contact, guard, reset, (i + 1) % n))
 
@@ -101,16 +102,20 @@ class HybridModel:
         m = self.model
         n = m.n_q
         q, dq, tau = ca.MX.sym("q", n), ca.MX.sym("dq", n), ca.MX.sym("tau", n)
+        lam = ca.MX.sym("lam", contact.n_c)
         if d.guard.kind == "point_height":
             g_sx = m.height_above_ground(d.guard.point)
             g = ca.Function("height", [m.q], [g_sx])(q)
+            g_f = g
         else:
             kin = m.kin
             t = np.array([np.cos(m.slope), np.sin(m.slope)])
             dist_sx = ca.dot(ca.DM(t), kin.points[d.guard.point] - kin.points[contact.point])
             dist = ca.Function("dist", [m.q], [dist_sx])(q)
             g = dist - contact.cop_offset(contact.lam(q, dq, tau))
-        return ca.Function(f"guard_{d.name}", [q, dq, tau], [g], ["q", "dq", "tau"], ["g"])
+            g_f = dist - contact.cop_offset(lam)
+        return (ca.Function(f"guard_{d.name}", [q, dq, tau], [g], ["q", "dq", "tau"], ["g"]),
+                ca.Function(f"guard_force_{d.name}", [q, lam], [g_f], ["q", "lam"], ["g"]))
 
     def reset_with_locked(self, index: int, locked: tuple[str, ...]) -> Reset:
         """The reset of domain ``index`` with ``locked`` coordinates held rigid through its

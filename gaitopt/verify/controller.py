@@ -45,43 +45,47 @@ class DomainController:
             raise ValueError(f"domain {domain.name!r}: {n_y} outputs for {nu} robot inputs; the "
                              "decoupling matrix must be square")
         q, dq = ca.MX.sym("q", n), ca.MX.sym("dq", n)
-        u = ca.MX.sym("u", nu)
         alpha = ca.MX.sym("alpha", self.outs.n_y2, degree + 1)
         beta = ca.MX.sym("beta", 2)
         vd = ca.MX.sym("v_d")
         tau_h = ca.MX.sym("tau_h", n)       # generalised human torque (B_h v), given
-        ddq = domain.contact.ddq(q, dq, ca.DM(model.B) @ u + tau_h)
-        # ddq is affine in u: a + G u (exact, from one Jacobian)
-        a = ca.substitute(ddq, u, ca.MX.zeros(nu))
-        G = ca.substitute(ca.jacobian(ddq, u), u, ca.MX.zeros(nu))
+        # constrained dynamics affine in u: one KKT system with the drift and the input columns
+        # as right-hand sides gives ddq = a + G u and lam = lam_a + lam_G u
+        c = domain.contact
+        nc = c.n_c
+        M, hb, A = model.mass_matrix(q), model.bias(q, dq), c.A(q)
+        K = ca.vertcat(ca.horzcat(M, -A.T), ca.horzcat(A, ca.MX.zeros(nc, nc)))
+        rhs = ca.horzcat(ca.vertcat(tau_h - hb, -c.dA_dq(q, dq)),
+                         ca.vertcat(ca.DM(model.B), ca.DM.zeros(nc, nu)))
+        S = ca.solve(K, rhs, "symbolicqr")
+        a, G = S[:n, 0], S[:n, 1:]
+        lam_a, lam_G = S[n:, 0], S[n:, 1:]
         y2 = self.outs.y2(q, alpha, beta)
         dy2 = self.outs.dy2(q, dq, alpha, beta)
-        # the map ddq -> d2y2 is affine: d2y2 = ddy2(q, dq, 0) + H ddq
-        z = ca.MX.sym("z", n)
-        ddy2_z = self.outs.ddy2(q, dq, z, alpha, beta)
-        H = ca.substitute(ca.jacobian(ddy2_z, z), z, ca.MX.zeros(n))  # affine in ddq
+        # the map ddq -> d2y2 is affine: d2y2 = ddy2(q, dq, 0) + H ddq, H = dy2/dq
+        H = ca.jacobian(y2, q)
         f2 = self.outs.ddy2(q, dq, ca.MX.zeros(n), alpha, beta)
         eps = gains.eps
         rows_f = [f2 + H @ a + 2 * eps * dy2 + eps**2 * y2]
         rows_g = [H @ G]
         if velocity:
-            ddth_z = self.outs.ddtheta(q, dq, z)
-            Ht = ca.substitute(ca.jacobian(ddth_z, z), z, ca.MX.zeros(n))
+            th = self.outs.theta(q)
+            Ht = ca.jacobian(th, q)
             ft = self.outs.ddtheta(q, dq, ca.MX.zeros(n))
             y1 = self.outs.dtheta(q, dq) - vd
             rows_f.insert(0, ft + Ht @ a + gains.kbar_p * y1)
             rows_g.insert(0, Ht @ G)
         Lf_all = ca.vertcat(*rows_f)
         Lg_all = ca.vertcat(*rows_g)          # the decoupling matrix, eq. (22)
-        u_io = -ca.solve(Lg_all, Lf_all, "qr")
+        u_io = -ca.solve(Lg_all, Lf_all, "symbolicqr")
         if gains.u_max is not None:
             u_io = ca.fmin(ca.fmax(u_io, -gains.u_max), gains.u_max)
         self.law = ca.Function(f"u_io_{domain.name}", [q, dq, alpha, beta, vd, tau_h], [u_io],
                                ["q", "dq", "alpha", "beta", "v_d", "tau_h"], ["u"])
         self.decoupling = ca.Function(f"A_{domain.name}", [q, dq, alpha, beta, tau_h], [Lg_all],
                                       ["q", "dq", "alpha", "beta", "tau_h"], ["A"])
-        tau = ca.DM(model.B) @ u_io + tau_h
-        ddq_cl, lam_cl = domain.contact.kkt(q, dq, tau)
+        ddq_cl = a + G @ u_io
+        lam_cl = lam_a + lam_G @ u_io
         self.closed_loop = ca.Function(
             f"cl_{domain.name}", [q, dq, alpha, beta, vd, tau_h], [ddq_cl, lam_cl, u_io],
             ["q", "dq", "alpha", "beta", "v_d", "tau_h"], ["ddq", "lam", "u"])

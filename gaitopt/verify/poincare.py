@@ -4,9 +4,11 @@ The section is the last domain's guard (pre-impact states x^-), restricted to th
 manifold. A chart of it: the coordinates and rates that the contact does not fix (the contact rows
 are solved for the first base coordinates and rates), less one coordinate eliminated by the guard
 (the one the guard depends on most), so its dimension is 2 (n_q - n_c) - 1. The Jacobian of
-P: x^-_k -> x^-_{k+1} in that chart is taken by central finite differences; the fixed point by
-Newton's method on P(x) - x started from the gait's own x^-. The gait is locally exponentially
-stable iff every eigenvalue lies inside the unit circle.
+P: x^-_k -> x^-_{k+1} in that chart comes from the variational equations of the hybrid flow with
+the saltation correction at every event and the reset Jacobians (:mod:`gaitopt.verify.flow`), or
+by central finite differences (``jacobian="fd"``, for cross-checks and step studies); the fixed
+point by Newton's method on P(x) - x started from the gait's own x^-. The gait is locally
+exponentially stable iff every eigenvalue lies inside the unit circle.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+import casadi as ca
 import numpy as np
 
 from gaitopt.numeric import call
@@ -74,6 +77,21 @@ class GuardChart:
             sens.append(abs(self._guard(self._complete(self.x_ref + e)) - g0))
         self.eliminated = self.free[int(np.argmax(sens))]
         self.chart = [j for j in self.free if j != self.eliminated]
+        self.dependent = [j for j in range(2 * n) if j not in self.chart]
+        xs = ca.MX.sym("x", 2 * n)
+        q, dq = xs[:n], xs[n:]
+        cons = ca.vertcat(c.constraint(q), c.A(q) @ dq, d.guard.function(q, dq, ca.DM.zeros(n)))
+        self._cons_jac = ca.Function("section_jac", [xs], [ca.jacobian(cons, xs)])
+
+    def tangent(self, x: np.ndarray) -> np.ndarray:
+        """d x / d xi (2 n_q, dim) at a state ``x`` on the section: the chart coordinates move
+        freely and the dependent ones follow by the implicit function theorem."""
+        Jc = np.asarray(self._cons_jac(x))
+        D, C = self.dependent, self.chart
+        T = np.zeros((2 * self.n, len(C)))
+        T[C, np.arange(len(C))] = 1.0
+        T[D] = -np.linalg.solve(Jc[:, D], Jc[:, C])
+        return T
 
     @property
     def dim(self) -> int:
@@ -118,34 +136,72 @@ class GuardChart:
         return np.asarray(x, float)[self.chart]
 
 
-def analyse(simulator, *, step: float = 1e-5, newton_tol: float = 1e-9,
-            max_newton: int = 5, refine: bool = False) -> PoincareResult:
+def analyse(simulator, *, jacobian: str = "variational", step: float = 1e-5,
+            newton_tol: float = 1e-9, max_newton: int = 6, refine: bool = True) -> PoincareResult:
     """Fixed point and linearised Poincaré map of ``simulator``'s gait (HybridSimulator).
 
-    Newton reuses the Jacobian taken at the gait's own x^- (the fixed point of the simulated
-    closed loop differs from it only by the collocation error); ``refine=True`` takes the
-    Jacobian again at the fixed point."""
+    ``jacobian="variational"`` (needs the simulator's RK4 flow): DP from the variational
+    equations with saltation, retaken at every Newton iterate. ``jacobian="fd"``: central
+    differences with ``step``; Newton reuses the Jacobian taken at the gait's own x^- and
+    ``refine`` retakes it at the fixed point."""
+    if jacobian not in ("variational", "fd"):
+        raise ValueError(f"jacobian must be 'variational' or 'fd', not {jacobian!r}")
     model = simulator.model
-    n = model.n_q
-    last = model.hybrid[len(model.hybrid) - 1]
     chart = GuardChart(model, simulator.gait.x_minus, simulator.gait.slope)
+    Pmap = PoincareMap(simulator, chart)
+    xi = chart.from_state(chart.to_state(chart.from_state(simulator.gait.x_minus)))
+    if jacobian == "variational":
+        Px, J = Pmap.with_jacobian(xi)
+    else:
+        J = fd_jacobian(Pmap, xi, step)
+        Px = Pmap(xi)
+    it = 0
+    res = float(np.max(np.abs(Px - xi)))
+    while res > newton_tol and it < max_newton:
+        xi = xi - np.linalg.solve(J - np.eye(xi.size), Px - xi)
+        it += 1
+        if jacobian == "variational":
+            Px, J = Pmap.with_jacobian(xi)
+        else:
+            Px = Pmap(xi)
+        res = float(np.max(np.abs(Px - xi)))
+    if it and refine and jacobian == "fd":
+        J = fd_jacobian(Pmap, xi, step)
+    return PoincareResult(chart.to_state(xi), float(res), J, np.linalg.eigvals(J), it)
 
-    def P(xi: np.ndarray) -> np.ndarray:
-        x = chart.to_state(xi)
-        qp, dqp = call(last.reset.function, x[:n], x[n:])
-        r = simulator.run(np.concatenate([qp, dqp]), steps=1)
+
+class PoincareMap:
+    """P: chart coordinates of x^-_k -> those of x^-_{k+1}, through the last reset and one
+    period of the closed loop."""
+
+    def __init__(self, simulator, chart: GuardChart):
+        self.sim = simulator
+        self.chart = chart
+        self.n = simulator.model.n_q
+        self.last = simulator.model.hybrid[len(simulator.model.hybrid) - 1]
+
+    def __call__(self, xi: np.ndarray) -> np.ndarray:
+        n = self.n
+        x = self.chart.to_state(xi)
+        qp, dqp = call(self.last.reset.function, x[:n], x[n:])
+        r = self.sim.run(np.concatenate([qp, dqp]), steps=1, record=False)
         if r.fell:
             raise RuntimeError(f"the closed loop fell during the Poincaré map: {r.reason}")
-        return chart.from_state(r.x_minus[0])
+        return self.chart.from_state(r.x_minus[0])
 
-    xi = chart.from_state(chart.to_state(chart.from_state(simulator.gait.x_minus)))
-    J = fd_jacobian(P, xi, step)
-    it = 0
-    res = np.max(np.abs(P(xi) - xi))
-    while res > newton_tol and it < max_newton:
-        xi = xi - np.linalg.solve(J - np.eye(xi.size), P(xi) - xi)
-        it += 1
-        res = float(np.max(np.abs(P(xi) - xi)))
-    if it and refine:
-        J = fd_jacobian(P, xi, step)
-    return PoincareResult(chart.to_state(xi), float(res), J, np.linalg.eigvals(J), it)
+    def with_jacobian(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """P(xi) and DP(xi) (dim, dim) from the variational equations."""
+        sim = self.sim
+        if sim.flow is None:
+            raise ValueError("the variational Jacobian needs the simulator's RK4 flow "
+                             "(integrator='rk4')")
+        x = self.chart.to_state(xi)
+        T = self.chart.tangent(x)
+        xp, DR = sim.flow.integrators[-1].reset(x, jacobian=True)
+        t_max = [sim._t_max(i) for i in range(len(sim.flow.integrators))]
+        run = sim.flow.step(xp, sim.params, t_max, variational=True)
+        if not run.ok:
+            raise RuntimeError("the closed loop fell during the Poincaré map: "
+                               f"{sim._reasons[run.event] if run.event > 0 else 'no guard'}")
+        J = (run.jacobian @ DR @ T)[self.chart.chart]
+        return self.chart.from_state(run.x_minus), J

@@ -36,15 +36,18 @@ class Certificate:
     reason: str = ""
 
 
-def verify_gait(model, gait, gains: Gains, steps: int, limits: Limits = Limits()) -> Certificate:
+def verify_gait(model, gait, gains: Gains, steps: int, limits: Limits = Limits(),
+                jacobian: str = "variational") -> Certificate:
+    """Walk ``steps`` steps of ``gait`` in closed loop, then find the Poincaré fixed point and
+    the eigenvalues of DP (``jacobian``: "variational" or "fd")."""
     sim = HybridSimulator(model, gait, gains, limits)
-    run = sim.run(steps=steps)
+    run = sim.run(steps=steps, record=False)
     interp = gait.status == "INTERPOLATED"
     if run.fell:
         return Certificate(gait.speed_target, gait.slope, interp, np.nan, np.nan,
                            np.zeros(0, complex), False, run.completed_steps, run.reason)
     try:
-        res = analyse(sim)
+        res = analyse(sim, jacobian=jacobian)
     except RuntimeError as exc:
         return Certificate(gait.speed_target, gait.slope, interp, np.nan, np.nan,
                            np.zeros(0, complex), False, run.completed_steps, str(exc))
@@ -53,7 +56,8 @@ def verify_gait(model, gait, gains: Gains, steps: int, limits: Limits = Limits()
 
 
 def verify_library(path, *, speeds: list[float] | None = None, steps: int = 3,
-                   gains: Gains = Gains(), progress=None) -> list[Certificate]:
+                   gains: Gains = Gains(), progress=None,
+                   jacobian: str = "variational") -> list[Certificate]:
     """Certify every gait of the library file and the interpolated ``speeds``; write the results
     into the file's ``verification`` group."""
     path = Path(path)
@@ -69,13 +73,15 @@ def verify_library(path, *, speeds: list[float] | None = None, steps: int = 3,
             items += [glib.at(v) for v in speeds]
     certs = []
     for i, g in enumerate(items):
-        c = verify_gait(model, g, gains, steps, limits)
+        c = verify_gait(model, g, gains, steps, limits, jacobian)
         certs.append(c)
         if progress:
             progress(i + 1, len(items), c)
     ver = {"method": "centralised IO-linearising HZD controller; Poincare section on the last "
-                     "guard; central finite differences on a chart of the section",
-           "eps": gains.eps, "kbar_p": gains.kbar_p, "steps": steps}
+                     "guard; DP on a chart of the section (" + (
+                         "variational equations with saltation at each event" if jacobian ==
+                         "variational" else "central finite differences") + "); Newton",
+           "eps": gains.eps, "kbar_p": gains.kbar_p, "steps": steps, "jacobian": jacobian}
     for i, c in enumerate(certs):
         ver[str(i)] = {"speed_mps": c.speed, "slope_rad": c.slope,
                        "interpolated": bool(c.interpolated),

@@ -20,6 +20,7 @@ from scipy.integrate import solve_ivp
 
 from gaitopt.numeric import to_numpy
 from gaitopt.verify.controller import DomainController, Gains
+from gaitopt.verify.flow import FlowDomain, HybridFlow
 
 
 @dataclass
@@ -53,11 +54,19 @@ class Limits:
     contact_tolerance: float = 2e-3        # of the body weight, on the normal force and friction
 
 
+_REASONS = ("", "hip below the minimum height (fall)", "normal force below zero",
+            "friction cone violated", "phase variable below its range",
+            "phase variable above its range", "joint limit exceeded")
+_BUILT: dict = {}   # closed-loop functions and integrators, shared by gaits of one library
+
+
 class HybridSimulator:
     """Closed loop of ``model`` walking ``gait`` (a :class:`~gaitopt.library.gait.Gait`)."""
 
     def __init__(self, model, gait, gains: Gains = Gains(), limits: Limits = Limits(),
-                 hip_point: str | None = None, rtol: float = 1e-9, atol: float = 1e-10):
+                 hip_point: str | None = None, integrator: str = "rk4",
+                 step: float | None = None, compiled: bool | None = None,
+                 rtol: float = 1e-10, atol: float = 1e-11):
         self.model = model
         self.gait = gait
         self.gains = gains
@@ -70,7 +79,28 @@ class HybridSimulator:
         self._hip_index = model.point_names.index(hip_point)
         self.min_hip = limits.min_hip_height_fraction * float(
             P[1, self._hip_index] - P[1].min())
-        self.controllers, self.funcs = [], []
+        self.integrator = integrator
+        self.params = []
+        for d_traj in gait.domains:
+            vd = gait.v_d if np.isfinite(gait.v_d) else 0.0
+            self.params.append(np.concatenate([d_traj.alpha.reshape(-1, order="F"),
+                                               d_traj.beta, [vd]]))
+        if compiled is None:
+            from gaitopt.model.codegen import compiler
+            compiled = compiler() is not None
+        key = (model.hash, float(gait.slope), gains, limits, hip_point, integrator, step,
+               bool(compiled),
+               tuple((tuple(d.outputs), d.alpha.shape, d.velocity_output, d.phase_point,
+                      d.stance_point) for d in gait.domains))
+        if key not in _BUILT:
+            _BUILT[key] = self._build(integrator, step, bool(compiled))
+        self.controllers, self.funcs, self.flow, self._outputs = _BUILT[key]
+        self._reasons = list(_REASONS)
+
+    def _build(self, integrator, step, compiled):
+        model, gait, gains, limits = self.model, self.gait, self.gains, self.limits
+        n = model.n_q
+        controllers, funcs, flow_domains, n_p = [], [], [], []
         slope = gait.slope
         nvec = ca.DM([-np.sin(slope), np.cos(slope)])
         tvec = ca.DM([np.cos(slope), np.sin(slope)])
@@ -78,47 +108,64 @@ class HybridSimulator:
             ctl = DomainController(model, d, d_traj.outputs, d_traj.alpha.shape[1] - 1,
                                    d_traj.velocity_output, d_traj.phase_point,
                                    d_traj.stance_point, gains)
-            self.controllers.append(ctl)
+            controllers.append(ctl)
             x = ca.MX.sym("x", 2 * n)
             q, dq = x[:n], x[n:]
-            vd = gait.v_d if np.isfinite(gait.v_d) else 0.0
-            ddq, lam, u = ctl.closed_loop(q, dq, ca.DM(d_traj.alpha), ca.DM(d_traj.beta), vd,
-                                          ca.DM.zeros(n))
+            na = d_traj.alpha.size
+            par = ca.MX.sym("p", na + 3)     # (vec(alpha), beta, v_d): the gait's parameters
+            alpha = ca.reshape(par[:na], *d_traj.alpha.shape)
+            beta, vd_sym = par[na:na + 2], par[na + 2]
+            n_p.append(na + 3)
+            ddq, lam, u = ctl.closed_loop(q, dq, alpha, beta, vd_sym, ca.DM.zeros(n))
             tau = ca.DM(model.B) @ u
             c = d.contact
             ix, iy = c.row_names.index(f"{c.point}.x"), c.row_names.index(f"{c.point}.y")
             F = ca.vertcat(lam[ix], lam[iy])
             Fn, Ft = ca.dot(nvec, F), ca.dot(tvec, F)
             hip = model.points_position(q)[:, self._hip_index]
-            s = ctl.outs.s(q, ca.DM(d_traj.beta))
+            s = ctl.outs.s(q, beta)
             nb = len(model.spec.base.coordinates)
             lim = model.joint_limits
             tol = limits.joint_limit_tolerance
             margins = ca.vertcat(q[nb:] - ca.DM(lim[:, 0]) + tol, ca.DM(lim[:, 1]) + tol - q[nb:])
             ftol = limits.contact_tolerance * model.spec.total_mass * model.gravity
             events = ca.vertcat(
-                d.guard.function(q, dq, tau),                               # 0: guard
+                d.guard.of_force(q, lam),                                   # 0: guard
                 ca.dot(nvec, hip) - self.min_hip,                           # 1: hip height
                 Fn + ftol,                                                  # 2: unilateral
                 limits.friction_coefficient * Fn - ca.fabs(Ft) + ftol,      # 3: friction
                 s + limits.phase_margin,                                    # 4: phase low
                 1 + limits.phase_margin - s,                                # 5: phase high
                 ca.mmin(margins))                                           # 6: joint limits
-            self.funcs.append(ca.Function(f"sim_{d.name}", [x], [ca.vertcat(dq, ddq), events,
-                                                                  u, lam]))
-        self._reasons = ["", "hip below the minimum height (fall)", "normal force below zero",
-                         "friction cone violated", "phase variable below its range",
-                         "phase variable above its range", "joint limit exceeded"]
+            funcs.append(ca.Function(f"sim_{d.name}", [x, par], [ca.vertcat(dq, ddq),
+                                                                  events, u, lam]))
+            qp, dqp = d.reset.function(q, dq)
+            flow_domains.append(FlowDomain(
+                d.name, ca.Function(f"f_{d.name}", [x, par], [ca.vertcat(dq, ddq)]),
+                ca.Function(f"e_{d.name}", [x, par], [events]),
+                ca.Function(f"r_{d.name}", [x], [ca.vertcat(qp, dqp)]), list(_REASONS),
+                ca.Function(f"o_{d.name}", [x, par], [u, lam])))
+        flow = None
+        if integrator == "rk4":
+            h = step if step is not None else min(1e-3, 0.05 / max(gains.eps, 1.0))
+            flow = HybridFlow(flow_domains, 2 * n, n_p, h, compiled=compiled)
+        elif integrator != "rk45":
+            raise ValueError(f"integrator must be 'rk4' or 'rk45', not {integrator!r}")
+        return controllers, funcs, flow, [fd.outputs for fd in flow_domains]
+
+    def _t_max(self, i: int) -> float:
+        return self.limits.time_factor * max(self.gait.domains[i].duration, 1e-3)
 
     def _domain(self, i: int, x0: np.ndarray, t0: float, result: SimulationResult):
         f = self.funcs[i]
+        p = self.params[i]
         cache: dict = {}
 
         def ev(x):
             key = x.tobytes()
             if key not in cache:
                 cache.clear()
-                cache[key] = [to_numpy(o) for o in f(x)]
+                cache[key] = [to_numpy(o) for o in f(x, p)]
             return cache[key]
 
         def rhs(_t, x):
@@ -131,7 +178,7 @@ class HybridSimulator:
             e.terminal = True
             e.direction = -1
             events.append(e)
-        t_max = self.limits.time_factor * max(self.gait.domains[i].duration, 1e-3)
+        t_max = self._t_max(i)
         sol = solve_ivp(rhs, (t0, t0 + t_max), x0, method="RK45", rtol=self.rtol,
                         atol=self.atol, events=events, dense_output=False, max_step=t_max / 20)
         us, lams = [], []
@@ -150,8 +197,57 @@ class HybridSimulator:
             return None, sol.t_events[first][0], self._reasons[first]
         return sol.y_events[0][0], sol.t_events[0][0], ""
 
-    def run(self, x_plus: np.ndarray | None = None, steps: int = 1) -> SimulationResult:
-        """Simulate ``steps`` steps from ``x_plus`` (default: the gait's own start state)."""
+    def run(self, x_plus: np.ndarray | None = None, steps: int = 1,
+            record: bool = True) -> SimulationResult:
+        """Simulate ``steps`` steps from ``x_plus`` (default: the gait's own start state).
+        ``record=False`` skips the torques and contact forces along the segments."""
+        if self.integrator == "rk45":
+            return self._run_scipy(x_plus, steps)
+        x = np.array(self.gait.x_plus if x_plus is None else x_plus, float)
+        res = SimulationResult()
+        t = 0.0
+        n_dom = len(self.model.hybrid)
+        t_max = [self._t_max(i) for i in range(n_dom)]
+        for _ in range(steps):
+            t_step = t
+            run = self.flow.step(x, self.params, t_max)
+            for i, r in enumerate(run.domains):
+                res.segments.append(self._segment(i, t + r.t, r.x, record))
+                t = t + r.t_event
+            if not run.ok:
+                i, k = run.failed_domain, run.event
+                name = self.gait.domains[i].name
+                res.fell = True
+                res.reason = (self._reasons[k] if k > 0 else
+                              "the state became non-finite" if k == -2 else
+                              f"domain {name} did not reach its guard within {t_max[i]:.2f} s")
+                return res
+            x_end = run.x_minus
+            x_new = self.flow.integrators[-1].reset(x_end)
+            res.x_minus.append(x_end)
+            res.x_plus.append(x_new)
+            res.step_times.append(t - t_step)
+            if t - t_step < self.limits.min_step_fraction * self.gait.step_duration:
+                res.fell = True
+                res.reason = (f"the step ended after {t - t_step:.3f} s, less than "
+                              f"{self.limits.min_step_fraction:g} of the gait's "
+                              f"{self.gait.step_duration:.3f} s (stumble)")
+                return res
+            x = x_new
+            res.completed_steps += 1
+        return res
+
+    def _segment(self, i, t, X, record) -> DomainSegment:
+        if record and X.shape[1]:
+            U, L = self._outputs[i].map(X.shape[1])(X, self.params[i])
+            U, L = np.atleast_2d(np.asarray(U)), np.atleast_2d(np.asarray(L))
+        else:
+            U = np.zeros((self.model.n_u, X.shape[1]))
+            L = np.zeros((self.model.hybrid[i].contact.n_c, X.shape[1]))
+        return DomainSegment(self.gait.domains[i].name, t, X, U, L)
+
+    def _run_scipy(self, x_plus, steps) -> SimulationResult:
+        """The reference path: scipy RK45 with its own event location (slow, for tests)."""
         n = self.model.n_q
         x = np.array(self.gait.x_plus if x_plus is None else x_plus, float)
         res = SimulationResult()

@@ -61,6 +61,75 @@ def test_poincare_map_of_the_gait(model, gait):
     assert mags[1] < 1e-2
 
 
+def test_variational_jacobian_agrees_with_finite_differences(model, gait):
+    """DP from the variational equations with saltation vs central differences of the same map:
+    the difference has the V shape of a step study (truncation error ~ step^2 above, rounding
+    ~ 1/step below) and at its best is at the level of the integrator's event location."""
+    from gaitopt.verify.poincare import GuardChart, PoincareMap
+
+    sim = HybridSimulator(model, gait)
+    chart = GuardChart(model, gait.x_minus, gait.slope)
+    Pmap = PoincareMap(sim, chart)
+    xi = chart.from_state(chart.to_state(chart.from_state(gait.x_minus)))
+    P0, J = Pmap.with_jacobian(xi)
+    np.testing.assert_allclose(P0, Pmap(xi), atol=1e-12)
+    scale = np.max(np.abs(J))
+    errs = {h: np.max(np.abs(fd_jacobian(Pmap, xi, h) - J)) / scale
+            for h in (1e-2, 1e-3, 1e-4, 1e-5, 1e-7, 1e-9)}
+    best = min(errs, key=errs.get)
+    assert errs[best] < 1e-6, errs
+    assert errs[1e-2] > 10 * errs[best] and errs[1e-9] > 10 * errs[best], errs
+    # the eigenvalues agree too
+    ev_fd = np.linalg.eigvals(fd_jacobian(Pmap, xi, best))
+    assert abs(np.max(np.abs(ev_fd)) - np.max(np.abs(np.linalg.eigvals(J)))) < 1e-6
+
+
+def test_rk4_flow_agrees_with_scipy_rk45(model, gait):
+    a = HybridSimulator(model, gait).run(steps=1)
+    b = HybridSimulator(model, gait, integrator="rk45").run(steps=1)
+    assert not a.fell and not b.fell
+    assert np.max(np.abs(a.x_minus[0] - b.x_minus[0])) < 1e-7
+    assert abs(a.step_times[0] - b.step_times[0]) < 1e-9
+
+
+def test_restricted_poincare_map_in_closed_form(model, gait):
+    """delta_zero^2 of the hybrid zero dynamics is the dominant eigenvalue of the full map, and
+    its fixed point is the gait's own pre-impact angular momentum (Westervelt et al. 2003)."""
+    from gaitopt.numeric import call
+    from gaitopt.verify.zero_dynamics import restricted_poincare_map
+
+    rz = restricted_poincare_map(model, gait)
+    assert rz.exists and 0 < rz.eigenvalue < 1
+    n = model.n_q
+    xm = gait.x_minus
+    p = np.asarray(call(model.point_position("stance_foot"), xm[:n])).reshape(-1)
+    sigma = float(call(model.angular_momentum_about(), xm[:n], xm[n:], p))
+    assert rz.zeta_fixed == pytest.approx(0.5 * sigma**2, rel=1e-2)   # collocation accuracy
+    dominant = []
+    for eps in (3.0, 5.0, 20.0):
+        res = analyse(HybridSimulator(model, gait, Gains(eps=eps)))
+        dominant.append(res.spectral_radius)
+    # the closed loop's fixed point: its angular momentum is the closed form's
+    xf = res.fixed_point
+    p = np.asarray(call(model.point_position("stance_foot"), xf[:n])).reshape(-1)
+    sigma_f = float(call(model.angular_momentum_about(), xf[:n], xf[n:], p))
+    # (to the collocation gait's impact invariance: its impact lands on Z to ~1e-3 rad, which
+    # shifts the closed loop's orbit by ~0.2 % of zeta on this coarse test grid)
+    assert rz.zeta_fixed == pytest.approx(0.5 * sigma_f**2, rel=5e-3)
+    # the transverse dynamics dominate at low gain; as eps grows rho -> delta_zero^2
+    gaps = [abs(r - rz.eigenvalue) for r in dominant]
+    assert gaps[0] > gaps[1] > gaps[2], (dominant, rz.eigenvalue)
+    assert gaps[2] < 1e-5, (dominant, rz.eigenvalue)
+
+
+def test_bad_gains_are_reported_unstable(model, gait):
+    """eps = 2 1/s: the outputs converge too slowly within a step; the fixed point still exists
+    but the transverse eigenvalue leaves the unit circle."""
+    res = analyse(HybridSimulator(model, gait, Gains(eps=2.0)))
+    assert res.residual < 1e-8
+    assert res.spectral_radius > 1.0 and not res.stable
+
+
 def test_finite_difference_jacobian_recovers_a_linear_map():
     rng = np.random.default_rng(3)
     A = rng.normal(size=(5, 5)) * 0.4

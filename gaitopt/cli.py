@@ -261,7 +261,11 @@ def cmd_simulate(args) -> int:
     gait = glib.at(args.speed)
     mu = json.loads(lib.config_json).get("gait", {}).get("friction_coefficient", 0.7)
     limits = Limits(friction_coefficient=float(mu))
-    sim = HybridSimulator(model, gait, Gains(eps=args.eps), limits)
+    if args.decentralized and model.n_h == 0:
+        raise ConfigError.single("--decentralized", "", "needs a model with human inputs",
+                                 value=model.name, allowed="a human-exoskeleton library")
+    sim = HybridSimulator(model, gait, Gains(eps=args.eps), limits,
+                          decentralized=args.decentralized)
     dx = parse_perturbation(model, args.perturb)
     x0 = project_to_contact(model, model.hybrid[0], gait.x_plus + dx, gait.x_plus)
     res = sim.run(x0, steps=args.steps)
@@ -288,6 +292,54 @@ def cmd_simulate(args) -> int:
         print(f"FELL: {res.reason}")
         return EXIT_FAILED
     return EXIT_OK
+
+
+def cmd_regulate(args) -> int:
+    import json
+
+    from gaitopt.config import parse_yaml
+    from gaitopt.library.interpolate import GaitLibrary
+    from gaitopt.library.io import read_library
+    from gaitopt.model import build_model, parse_model_spec
+    from gaitopt.verify.controller import Gains
+    from gaitopt.verify.regulate import (parse_profile, plot_regulation, regulate,
+                                         write_regulation)
+    from gaitopt.verify.simulate import Limits
+
+    profile = parse_profile(args.profile)
+    lib = read_library(args.file)
+    model = build_model(parse_model_spec(parse_yaml(lib.model_yaml, args.file), args.file))
+    if "torso_pitch" not in model.human_joints:
+        raise ConfigError.single(str(args.file), "model", "speed regulation needs a human "
+                                 "torso joint 'torso_pitch'", value=model.name,
+                                 allowed="a human-exoskeleton library (e.g. exo_flatfoot)")
+    mu = json.loads(lib.config_json).get("gait", {}).get("friction_coefficient", 0.7)
+    glib = GaitLibrary(lib.gaits)
+    lo, hi = glib.range
+    for v, _ in profile:
+        if not lo <= v <= hi:
+            raise ConfigError.single("--profile", f"{v:g}", "outside the library's speeds",
+                                     value=v, allowed=f"{lo:g} to {hi:g} m/s")
+    res = regulate(model, glib, profile, gains=Gains(eps=args.eps),
+                   limits=Limits(friction_coefficient=float(mu)),
+                   decentralized=args.decentralized, keep_segments=False)
+    stem = Path(args.output or Path("simulations") / f"{Path(args.file).stem}_regulate")
+    h5 = write_regulation(stem.with_suffix(".h5"), res, {"library": str(args.file),
+                                                         "profile": args.profile,
+                                                         "decentralized": args.decentralized})
+    png = plot_regulation(res, stem.with_name(stem.name + "_speed.png"))
+    print(f"{'step':>4} {'desired':>8} {'gait v':>7} {'y1(x-)':>7} {'achieved':>8} "
+          f"{'torso deg':>9} {'COP margin m':>12} {'|Ft|/mu Fn':>10}")
+    for i, s in enumerate(res.steps, 1):
+        print(f"{i:4d} {s.desired:8.3f} {s.gait_speed:7.3f} {s.hip_velocity:7.3f} "
+              f"{s.average_speed:8.3f} {np.rad2deg(s.torso):9.2f} {s.cop_margin:12.4f} "
+              f"{s.friction_ratio:10.2f}")
+    print(f"wrote {h5} and {png}")
+    if res.fell:
+        print(f"FELL: {res.reason}")
+        return EXIT_FAILED
+    ok = all(s.cop_margin > 0 and s.friction_ratio < 1 for s in res.steps)
+    return EXIT_OK if ok else EXIT_FAILED
 
 
 # -------------------------------------------------------------------------------------- main
@@ -348,7 +400,22 @@ def build_parser() -> argparse.ArgumentParser:
                      "simulations/<library>_v<speed>)")
     sim.add_argument("--animation", type=Path, help="animation path (.gif, or .mp4 with ffmpeg)")
     sim.add_argument("--no-animation", action="store_true")
+    sim.add_argument("--decentralized", action="store_true", help="the decentralised "
+                     "controller of Sec. V (human-exoskeleton models)")
     sim.set_defaults(func=cmd_simulate)
+
+    reg = sub.add_parser("regulate", help="a user changing speed through torso lean "
+                         "(Sec. IV): commanded vs achieved speed")
+    reg.add_argument("file", type=Path, help="human-exoskeleton gait library (HDF5)")
+    reg.add_argument("--profile", required=True, help="desired speeds and steps, e.g. "
+                     "0.15:5,0.30:10,0.20:10 (m/s:steps)")
+    reg.add_argument("--decentralized", action="store_true", help="the decentralised "
+                     "controller of Sec. V instead of the centralised one")
+    reg.add_argument("--eps", type=float, default=10.0, help="output gain eps (1/s); at 20 "
+                     "the gait switches push the centre of pressure out of the sole")
+    reg.add_argument("-o", "--output", type=Path, help="file stem (default: "
+                     "simulations/<library>_regulate)")
+    reg.set_defaults(func=cmd_regulate)
 
     lib = sub.add_parser("library", help="inspect, plot or export a gait library")
     lsub = lib.add_subparsers(dest="action", required=True, parser_class=_Parser)

@@ -80,6 +80,12 @@ class Gait(_Strict):
     step_duration_s: Range = Range(min=0.2, max=3.0)
     step_length_m: Range | None = None
     clearance: Clearance | None = Clearance()
+    swing_floor_m: float = Field(0.0, ge=0, description="m: the swing foot's ground points stay "
+                                 "at least this high at every node inside swing_floor_window "
+                                 "(a fraction of each domain): no mid-swing scuffing between "
+                                 "the clearance node and touchdown")
+    swing_floor_window: tuple[float, float] = Field((0.15, 0.85), description="domain-time "
+                                                    "fractions where swing_floor_m applies")
     retraction: bool = Field(True, description="swing foot moves backwards at touchdown, "
                              "Appendix III (k)")
     impact_velocity_mps: float = Field(0.01, ge=0, description="swing point descends at least "

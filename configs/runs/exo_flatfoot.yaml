@@ -19,6 +19,7 @@ gait:
   step_length_m: {min: 0.05, max: 0.5}
   clearance: {point: swing_toe, height_m: 0.03}
   retraction: false
+  swing_floor_m: 0.01
   friction_coefficient: 0.6
   min_normal_force_N: 50.0
   zmp_margin_m: 0.02

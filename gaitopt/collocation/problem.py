@@ -98,6 +98,13 @@ class GaitProblem:
         else:
             self.clearance = None
         self.swing_point = self.domains[-1].domain.guard.point
+        owner = model.spec.point_owner()
+        #: the ground points of the swing foot (the link striking the ground at the step's end)
+        self.swing_foot_points = [p for p in ground if owner.get(p) == owner.get(self.swing_point)]
+        lo, hi = g.swing_floor_window
+        if not 0 <= lo < hi <= 1:
+            raise ConfigError.single(source, "gait.swing_floor_window", "needs 0 <= lo < hi <= 1",
+                                     list(g.swing_floor_window), "two fractions of a domain")
         #: coordinates held at zero along the orbit and through impacts (rigid human)
         self.locked = tuple(model.human_joints) if g.rigid_human else ()
         self.actuated = actuated

@@ -244,10 +244,14 @@ class GaitNLP:
                     d_lo, d_hi = self._foot_extent(plan)
                     G.add(f"{tag}.zmp[{k}]", ca.vertcat(Mz - d_lo * Fn, d_hi * Fn - Mz),
                           lb=0.0, ub=np.inf)
+                floor_lo, floor_hi = gait.swing_floor_window
+                in_window = floor_lo <= grid.tau[k] <= floor_hi
                 for pname, pf in heights.items():
                     if k == K - 1 and pname == d.guard.point:
                         continue  # the guard sets it to zero
-                    G.add(f"{tag}.height_{pname}[{k}]", ca.dot(nvec, pf(qk)), lb=0.0,
+                    lb = (gait.swing_floor_m if in_window and pname in prob.swing_foot_points
+                          else 0.0)
+                    G.add(f"{tag}.height_{pname}[{k}]", ca.dot(nvec, pf(qk)), lb=lb,
                           ub=np.inf)
             # (i) beta from the domain ends
             G.add(f"{tag}.beta_start", theta(Q[:, 0]) - BETA[0])

@@ -53,6 +53,12 @@ def compile_function(fun: ca.Function, *, flags: tuple[str, ...] = ("-O2",),
     key = hashlib.sha256("\0".join([source, " ".join(flags), ca.__version__]).encode())
     lib = directory / f"{name}_{key.hexdigest()[:16]}.so"
     if not lib.exists():
+        import sys
+        import time
+
+        print(f"gaitopt: compiling {name} to C once (cached in {directory})...",
+              file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
             src = Path(tmp, f"{name}.c")
             src.write_text(source)
@@ -64,4 +70,6 @@ def compile_function(fun: ca.Function, *, flags: tuple[str, ...] = ("-O2",),
             partial = lib.with_name(lib.name + f".{os.getpid()}.part")
             shutil.copyfile(out, partial)
             os.replace(partial, lib)  # atomic: a concurrent reader never sees half a library
+        print(f"gaitopt: compiled {name} in {time.perf_counter() - t0:.1f} s", file=sys.stderr,
+              flush=True)
     return ca.external(name, str(lib))

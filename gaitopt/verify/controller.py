@@ -1,15 +1,27 @@
-"""The centralised input-output linearising HZD controller, eqs. (21)-(24) of the HZD exoskeleton
-paper, for one domain of a gait.
+"""The input-output linearising HZD controller of the HZD exoskeleton paper, eqs. (21)-(24),
+centralised (Sec. III-B, App. I) and decentralised (Sec. V-B), for one domain of a gait.
 
-With the domain's constrained dynamics affine in the robot torques, ddq = a(q, dq) + G(q) u
-(human torques v held at zero or given by the human's own model), the outputs obey
+With the domain's constrained dynamics affine in the inputs w = (u, v) (robot torques u, human
+torques v), ddq = a(q, dq) + G(q) w, the outputs obey
 
-    dy1/dt  = L_f y1 + L_g y1 u,              y1 = dtheta/dt - v_d         (relative degree one)
-    d2y2/dt2 = L_f^2 y2 + L_g L_f y2 u,       y2 = h0(q) - b(s(q), alpha)  (relative degree two)
+    dy1/dt   = L_f y1 + L_g y1 w,          y1 = dtheta/dt - v_d             (relative degree one)
+    d2y2/dt2 = L_f^2 y2 + L_g L_f y2 w,    y2 = h0(q) - b(s, alpha)         (relative degree two)
 
-and the controller solves the decoupling system for u so that dy1/dt = -kbar_p y1 (eq. (23)) and
-d2y2/dt2 = -k_d dy2 - 2 k_p y2 (eq. (24)); here k_d = 2 eps and 2 k_p = eps^2 (one gain eps, 1/s).
-Optional symmetric torque saturation (N*m) is applied after the solve.
+and the controller solves the decoupling system (eq. (22)) for w so that dy1/dt = -kbar_p y1
+(eq. (23)) and d2y2/dt2 = -k_d dy2 - 2 k_p y2 (eq. (24)), with k_d = 2 eps, 2 k_p = eps^2 (one
+gain eps, 1/s). For a model with human inputs (human-exoskeleton), the human joints are outputs
+too: y_H = q_H - b(s, alpha_H), the human's posture following its own Bézier polynomial (the
+gait's human trajectory, upright and arms down for a rigid-human gait; the torso lean of speed
+regulation, Sec. IV-D, enters through alpha_H).
+
+The desired part of every output is evaluated at a phase (s, ds/dt) given separately from the
+state the Lie derivatives are taken at (the paper's Sec. V-B formulas with measured tau, dtau/dt).
+Centralised: both come from the true state. Decentralised (Sec. V-A, Assumption 3): the
+exoskeleton controller takes the Lie derivatives at [x_H^O(s); x_E; x_G] (human states replaced by
+the orbit's at the measured phase) and applies only its robot torques u_E = T_E w; the human
+controller takes them at [x_H; x_E^O(s); x_G] and applies only v_H = T_H w.
+
+Optional symmetric torque saturation (N*m) of the robot torques after the solve.
 """
 
 from __future__ import annotations
@@ -19,6 +31,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from gaitopt.hzd.bezier import bezier, bezier_dds, bezier_ds
 from gaitopt.hzd.outputs import DomainOutputs, OutputSpec
 
 
@@ -30,62 +43,156 @@ class Gains:
 
 
 class DomainController:
-    """u(q, dq, alpha, beta, v_d) of one domain as a named MX Function ``law``."""
+    """IO-linearising controller of one domain.
+
+    Functions (MX): ``io(q, dq, s, ds, alpha, beta, v_d, alpha_h) -> w`` the inputs (u, v) of the
+    IO-linearising law with Lie derivatives at (q, dq) and the desired outputs at phase s, ds/dt;
+    ``closed_loop(q, dq, alpha, beta, v_d, alpha_h) -> (ddq, lam, u, v)`` the centralised loop.
+    ``alpha`` (n_y2, M+1) rad, ``beta`` (2,) m, ``v_d`` m/s, ``alpha_h`` (n_h, M_h+1) rad."""
 
     def __init__(self, model, domain, outputs: list[str], degree: int, velocity: bool,
-                 phase_point: str, stance_point: str | None, gains: Gains = Gains()):
+                 phase_point: str, stance_point: str | None, gains: Gains = Gains(),
+                 human_degree: int = 3):
         self.model = model
         self.domain = domain
         self.gains = gains
-        n, nu = model.n_q, model.n_u
+        n, nu, nh = model.n_q, model.n_u, model.n_h
+        self.n_h = nh
+        self.human_degree = human_degree
         self.outs = DomainOutputs(model, OutputSpec(tuple(outputs), velocity, phase_point,
                                                     stance_point), degree, domain.name)
-        n_y = self.outs.n_y2 + (1 if velocity else 0)
-        if n_y != nu:
-            raise ValueError(f"domain {domain.name!r}: {n_y} outputs for {nu} robot inputs; the "
-                             "decoupling matrix must be square")
+        n_y = self.outs.n_y2 + (1 if velocity else 0) + nh
+        if n_y != nu + nh:
+            raise ValueError(f"domain {domain.name!r}: {n_y - nh} gait outputs for {nu} robot "
+                             "inputs; the decoupling matrix must be square")
+        self.human_index = [model.coordinates.index(j) for j in model.human_joints]
         q, dq = ca.MX.sym("q", n), ca.MX.sym("dq", n)
+        s_in, ds_in = ca.MX.sym("s"), ca.MX.sym("ds")
         alpha = ca.MX.sym("alpha", self.outs.n_y2, degree + 1)
         beta = ca.MX.sym("beta", 2)
         vd = ca.MX.sym("v_d")
-        tau_h = ca.MX.sym("tau_h", n)       # generalised human torque (B_h v), given
-        # constrained dynamics affine in u: one KKT system with the drift and the input columns
-        # as right-hand sides gives ddq = a + G u and lam = lam_a + lam_G u
+        alpha_h = ca.MX.sym("alpha_h", nh, human_degree + 1)
         c = domain.contact
         nc = c.n_c
         M, hb, A = model.mass_matrix(q), model.bias(q, dq), c.A(q)
         K = ca.vertcat(ca.horzcat(M, -A.T), ca.horzcat(A, ca.MX.zeros(nc, nc)))
-        rhs = ca.horzcat(ca.vertcat(tau_h - hb, -c.dA_dq(q, dq)),
-                         ca.vertcat(ca.DM(model.B), ca.DM.zeros(nc, nu)))
+        Bw = np.hstack([model.B, model.B_human]) if nh else model.B
+        rhs = ca.horzcat(ca.vertcat(-hb, -c.dA_dq(q, dq)),
+                         ca.vertcat(ca.DM(Bw), ca.DM.zeros(nc, nu + nh)))
+        # ddq = a + G w and lam = lam_a + lam_G w, from one KKT solve with several right sides
         S = ca.solve(K, rhs, "symbolicqr")
         a, G = S[:n, 0], S[:n, 1:]
         lam_a, lam_G = S[n:, 0], S[n:, 1:]
-        y2 = self.outs.y2(q, alpha, beta)
-        dy2 = self.outs.dy2(q, dq, alpha, beta)
-        # the map ddq -> d2y2 is affine: d2y2 = ddy2(q, dq, 0) + H ddq, H = dy2/dq
-        H = ca.jacobian(y2, q)
-        f2 = self.outs.ddy2(q, dq, ca.MX.zeros(n), alpha, beta)
+        theta = self.outs.theta(q)
+        Jth = ca.jacobian(theta, q)
+        dth = Jth @ dq
+        span = beta[1] - beta[0]
+        dds_f = (Jth @ a + ca.jacobian(dth, q) @ dq) / span    # d2s/dt2 = dds_f + dds_g w
+        dds_g = Jth @ G / span
         eps = gains.eps
-        rows_f = [f2 + H @ a + 2 * eps * dy2 + eps**2 * y2]
-        rows_g = [H @ G]
+
+        def position_rows(h0, al):
+            H = ca.jacobian(h0, q)
+            dJ = ca.jacobian(H @ dq, q) @ dq
+            b, b1, b2 = bezier(al, s_in), bezier_ds(al, s_in), bezier_dds(al, s_in)
+            y = h0 - b
+            dy = H @ dq - b1 * ds_in
+            f = H @ a + dJ - b2 * ds_in**2 - b1 * dds_f
+            g = H @ G - b1 @ dds_g
+            return f + 2 * eps * dy + eps**2 * y, g
+
+        rows_f, rows_g = [], []
         if velocity:
-            th = self.outs.theta(q)
-            Ht = ca.jacobian(th, q)
-            ft = self.outs.ddtheta(q, dq, ca.MX.zeros(n))
-            y1 = self.outs.dtheta(q, dq) - vd
-            rows_f.insert(0, ft + Ht @ a + gains.kbar_p * y1)
-            rows_g.insert(0, Ht @ G)
+            rows_f.append(Jth @ a + ca.jacobian(dth, q) @ dq + gains.kbar_p * (dth - vd))
+            rows_g.append(Jth @ G)
+        f2, g2 = position_rows(self.outs.h0(q), alpha)
+        rows_f.append(f2)
+        rows_g.append(g2)
+        if nh:
+            fh, gh = position_rows(q[self.human_index], alpha_h)
+            rows_f.append(fh)
+            rows_g.append(gh)
         Lf_all = ca.vertcat(*rows_f)
         Lg_all = ca.vertcat(*rows_g)          # the decoupling matrix, eq. (22)
-        u_io = -ca.solve(Lg_all, Lf_all, "symbolicqr")
+        w = -ca.solve(Lg_all, Lf_all, "symbolicqr")
         if gains.u_max is not None:
-            u_io = ca.fmin(ca.fmax(u_io, -gains.u_max), gains.u_max)
-        self.law = ca.Function(f"u_io_{domain.name}", [q, dq, alpha, beta, vd, tau_h], [u_io],
-                               ["q", "dq", "alpha", "beta", "v_d", "tau_h"], ["u"])
-        self.decoupling = ca.Function(f"A_{domain.name}", [q, dq, alpha, beta, tau_h], [Lg_all],
-                                      ["q", "dq", "alpha", "beta", "tau_h"], ["A"])
-        ddq_cl = a + G @ u_io
-        lam_cl = lam_a + lam_G @ u_io
+            w = ca.vertcat(ca.fmin(ca.fmax(w[:nu], -gains.u_max), gains.u_max), w[nu:])
+        ins = [q, dq, s_in, ds_in, alpha, beta, vd, alpha_h]
+        names = ["q", "dq", "s", "ds", "alpha", "beta", "v_d", "alpha_h"]
+        self.io = ca.Function(f"io_{domain.name}", ins, [w], names, ["w"])
+        self.decoupling = ca.Function(f"A_{domain.name}", ins, [Lg_all], names, ["A"])
+        # the constrained dynamics under any inputs w
+        wv = ca.MX.sym("w", nu + nh)
+        self.dynamics = ca.Function(f"dyn_{domain.name}", [q, dq, wv],
+                                    [a + G @ wv, lam_a + lam_G @ wv], ["q", "dq", "w"],
+                                    ["ddq", "lam"])
+        s_q = (theta - beta[0]) / span
+        ds_q = dth / span
+        w_c = self.io(q, dq, s_q, ds_q, alpha, beta, vd, alpha_h)
         self.closed_loop = ca.Function(
-            f"cl_{domain.name}", [q, dq, alpha, beta, vd, tau_h], [ddq_cl, lam_cl, u_io],
-            ["q", "dq", "alpha", "beta", "v_d", "tau_h"], ["ddq", "lam", "u"])
+            f"cl_{domain.name}", [q, dq, alpha, beta, vd, alpha_h],
+            [a + G @ w_c, lam_a + lam_G @ w_c, w_c[:nu], w_c[nu:]],
+            ["q", "dq", "alpha", "beta", "v_d", "alpha_h"], ["ddq", "lam", "u", "v"])
+        self._syms = dict(q=q, dq=dq, s=s_q, ds=ds_q, alpha=alpha, beta=beta, vd=vd,
+                          alpha_h=alpha_h)
+
+    def decentralised_loop(self, orbit_degree: int = 8) -> ca.Function:
+        """(q, dq, alpha, beta, v_d, alpha_h, orbit) -> (ddq, lam, u, v) of Sec. V. ``orbit``
+        (n_q, 2 (D+1)) holds Bézier coefficients of the gait's q(s) and dq/ds(s)
+        (:func:`orbit_fit`); the exoskeleton controller sees the human states on the orbit, the
+        human controller the exoskeleton joint states on it; both use the measured phase."""
+        m = self.model
+        n, nu = m.n_q, m.n_u
+        S = self._syms
+        q, dq, s, ds = S["q"], S["dq"], S["s"], S["ds"]
+        D = orbit_degree
+        op = ca.MX.sym("orbit", n, 2 * (D + 1))
+        qo, dqo = bezier(op[:, :D + 1], s), bezier(op[:, D + 1:], s) * ds
+        hum = np.zeros(n, bool)
+        hum[self.human_index] = True
+        H = ca.DM(np.diag(hum.astype(float)))
+        E = ca.DM(np.eye(n)) - H
+        # global (base) coordinates are shared: only joints are swapped
+        nb = len(m.spec.base.coordinates)
+        E_joints = np.eye(n) - np.diag(hum.astype(float))
+        E_joints[:nb, :nb] = 0.0
+        Ej = ca.DM(E_joints)
+        q_exo_view = E @ q + H @ qo           # human states on the orbit
+        dq_exo_view = E @ dq + H @ dqo
+        q_hum_view = q - Ej @ q + Ej @ qo     # exoskeleton joint states on the orbit
+        dq_hum_view = dq - Ej @ dq + Ej @ dqo
+        args = (S["alpha"], S["beta"], S["vd"], S["alpha_h"])
+        w_e = self.io(q_exo_view, dq_exo_view, s, ds, *args)
+        w_h = self.io(q_hum_view, dq_hum_view, s, ds, *args)
+        w = ca.vertcat(w_e[:nu], w_h[nu:])
+        ddq, lam = self.dynamics(q, dq, w)
+        return ca.Function(f"dcl_{self.domain.name}", [q, dq, *args, op],
+                           [ddq, lam, w[:nu], w[nu:]],
+                           ["q", "dq", "alpha", "beta", "v_d", "alpha_h", "orbit"],
+                           ["ddq", "lam", "u", "v"])
+
+
+def human_bezier(gait_domain, human_index, s_nodes, degree: int = 3) -> np.ndarray:
+    """(n_h, degree+1) least-squares Bézier of the gait's human joint angles over its phase
+    ``s_nodes`` (zero for a rigid-human gait): the human posture the controller holds."""
+    from gaitopt.hzd.bezier import bernstein
+
+    q = gait_domain.q
+    if not human_index:
+        return np.zeros((0, degree + 1))
+    s = np.asarray(s_nodes, float)
+    Bz = np.array([np.asarray(bernstein(float(v), degree)).reshape(-1) for v in s])
+    return np.linalg.lstsq(Bz, q[human_index].T, rcond=None)[0].T
+
+
+def orbit_fit(gait_domain, s_nodes: np.ndarray, degree: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares Bézier fits (n_q, degree+1) of the orbit's q(s) and dq/ds(s) over the
+    phase at the gait's nodes (for the decentralised controller's view of the other subsystem)."""
+    from gaitopt.hzd.bezier import bernstein
+
+    Bz = np.array([np.asarray(bernstein(float(v), degree)).reshape(-1) for v in s_nodes])
+    cq = np.linalg.lstsq(Bz, gait_domain.q.T, rcond=None)[0].T
+    ds_dt = np.gradient(s_nodes, gait_domain.t)
+    dq_ds = gait_domain.dq / np.where(np.abs(ds_dt) > 1e-9, ds_dt, 1e-9)
+    cdq = np.linalg.lstsq(Bz, dq_ds.T, rcond=None)[0].T
+    return cq, cdq

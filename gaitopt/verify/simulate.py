@@ -1,13 +1,21 @@
 """Hybrid closed-loop simulation of a gait under its HZD controller.
 
-Each domain's constrained dynamics are integrated (scipy ``solve_ivp``, RK45, tight tolerances)
-under the controller of :mod:`gaitopt.verify.controller`, with event detection on the domain's guard
-(crossed downwards). At the guard the model's reset (impact, relabel, change of frame) hands the
-state to the next domain. The run stops with a reason, instead of integrating nonsense, when the
-walker falls or leaves the domain of admissibility: hip below a height, normal force below zero,
-friction cone violated, phase variable outside [-margin, 1 + margin], or a domain that does not
-reach its guard within a time limit, a joint beyond its limits, or a step far shorter than the
-gait's (a stumble). Everything is deterministic.
+Each domain's constrained dynamics are integrated under the controller of
+:mod:`gaitopt.verify.controller` (centralised, or decentralised with ``decentralized=True``) with
+event detection on the domain's guard (crossed downwards). At the guard the model's reset (impact,
+relabel, change of frame) hands the state to the next domain. The run stops with a reason, instead
+of integrating nonsense, when the walker falls or leaves the domain of admissibility: hip below a
+height, normal force below zero, friction cone violated, phase variable outside
+[-margin, 1 + margin], a joint beyond its limits (named), a domain that does not reach its guard
+within a time limit, or a step far shorter than the gait's (a stumble). Everything is
+deterministic.
+
+Integrators (measured on the rabbit gaits, ``benchmarks/bench_verify.py``): ``"rk4"`` (default) —
+the fixed-step RK4 flow of :mod:`gaitopt.verify.flow` (h = min(1 ms, 0.05/eps)), with its
+variational equations for the Poincaré Jacobian, compiled to C when ``compiled`` (default: when a
+C compiler exists and the model has at most ``COMPILE_MAX_NQ`` coordinates); ``"rk45"`` — scipy's
+``solve_ivp`` with its own event location at rtol 1e-10, the slow reference the RK4 flow is tested
+against (pre-impact states agree to 1e-8).
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from gaitopt.numeric import to_numpy
-from gaitopt.verify.controller import DomainController, Gains
+from gaitopt.verify.controller import DomainController, Gains, human_bezier, orbit_fit
 from gaitopt.verify.flow import FlowDomain, HybridFlow
 
 
@@ -30,6 +38,7 @@ class DomainSegment:
     x: np.ndarray        # (2 n_q, N)
     u: np.ndarray        # (n_u, N) N*m
     lam: np.ndarray      # (n_c, N)
+    v: np.ndarray | None = None   # (n_h, N) N*m, human torques
 
 
 @dataclass
@@ -58,6 +67,10 @@ _REASONS = ("", "hip below the minimum height (fall)", "normal force below zero"
             "friction cone violated", "phase variable below its range",
             "phase variable above its range", "joint limit exceeded")
 _BUILT: dict = {}   # closed-loop functions and integrators, shared by gaits of one library
+_THETA: dict = {}
+HUMAN_DEGREE = 3    # Bézier degree of the human posture outputs
+ORBIT_DEGREE = 8    # Bézier degree of the orbit fits of the decentralised controller
+COMPILE_MAX_NQ = 7  # compiled=None compiles the flow for models up to this many coordinates
 
 
 class HybridSimulator:
@@ -66,6 +79,7 @@ class HybridSimulator:
     def __init__(self, model, gait, gains: Gains = Gains(), limits: Limits = Limits(),
                  hip_point: str | None = None, integrator: str = "rk4",
                  step: float | None = None, compiled: bool | None = None,
+                 decentralized: bool = False,
                  rtol: float = 1e-10, atol: float = 1e-11):
         self.model = model
         self.gait = gait
@@ -80,16 +94,21 @@ class HybridSimulator:
         self.min_hip = limits.min_hip_height_fraction * float(
             P[1, self._hip_index] - P[1].min())
         self.integrator = integrator
+        self.decentralized = decentralized
+        if decentralized and model.n_h == 0:
+            raise ValueError("the decentralised controller needs a model with human inputs")
+        human_index = [model.coordinates.index(j) for j in model.human_joints]
         self.params = []
+        self.alpha_h = []
         for d_traj in gait.domains:
-            vd = gait.v_d if np.isfinite(gait.v_d) else 0.0
-            self.params.append(np.concatenate([d_traj.alpha.reshape(-1, order="F"),
-                                               d_traj.beta, [vd]]))
+            self.params.append(self.gait_parameters(gait, d_traj, human_index))
         if compiled is None:
+            # measured: a RABBIT-size flow (n_q <= 7) compiles in ~25 s and then runs ~10x
+            # faster; the exoskeleton models take minutes to compile, so they default to the VM
             from gaitopt.model.codegen import compiler
-            compiled = compiler() is not None
+            compiled = compiler() is not None and model.n_q <= COMPILE_MAX_NQ
         key = (model.hash, float(gait.slope), gains, limits, hip_point, integrator, step,
-               bool(compiled),
+               bool(compiled), bool(decentralized),
                tuple((tuple(d.outputs), d.alpha.shape, d.velocity_output, d.phase_point,
                       d.stance_point) for d in gait.domains))
         if key not in _BUILT:
@@ -112,12 +131,20 @@ class HybridSimulator:
             x = ca.MX.sym("x", 2 * n)
             q, dq = x[:n], x[n:]
             na = d_traj.alpha.size
-            par = ca.MX.sym("p", na + 3)     # (vec(alpha), beta, v_d): the gait's parameters
+            nah = model.n_h * (ctl.human_degree + 1)
+            n_orbit = n * 2 * (ORBIT_DEGREE + 1) if self.decentralized else 0
+            # (vec(alpha), beta, v_d, vec(alpha_h), vec(orbit)): the gait's parameters
+            par = ca.MX.sym("p", na + 3 + nah + n_orbit)
             alpha = ca.reshape(par[:na], *d_traj.alpha.shape)
             beta, vd_sym = par[na:na + 2], par[na + 2]
-            n_p.append(na + 3)
-            ddq, lam, u = ctl.closed_loop(q, dq, alpha, beta, vd_sym, ca.DM.zeros(n))
-            tau = ca.DM(model.B) @ u
+            alpha_h = ca.reshape(par[na + 3:na + 3 + nah], model.n_h, ctl.human_degree + 1)
+            n_p.append(par.numel())
+            if self.decentralized:
+                orbit = ca.reshape(par[na + 3 + nah:], n, 2 * (ORBIT_DEGREE + 1))
+                ddq, lam, u, v = ctl.decentralised_loop(ORBIT_DEGREE)(q, dq, alpha, beta,
+                                                                      vd_sym, alpha_h, orbit)
+            else:
+                ddq, lam, u, v = ctl.closed_loop(q, dq, alpha, beta, vd_sym, alpha_h)
             c = d.contact
             ix, iy = c.row_names.index(f"{c.point}.x"), c.row_names.index(f"{c.point}.y")
             F = ca.vertcat(lam[ix], lam[iy])
@@ -138,13 +165,13 @@ class HybridSimulator:
                 1 + limits.phase_margin - s,                                # 5: phase high
                 ca.mmin(margins))                                           # 6: joint limits
             funcs.append(ca.Function(f"sim_{d.name}", [x, par], [ca.vertcat(dq, ddq),
-                                                                  events, u, lam]))
+                                                                  events, u, lam, v]))
             qp, dqp = d.reset.function(q, dq)
             flow_domains.append(FlowDomain(
                 d.name, ca.Function(f"f_{d.name}", [x, par], [ca.vertcat(dq, ddq)]),
                 ca.Function(f"e_{d.name}", [x, par], [events]),
                 ca.Function(f"r_{d.name}", [x], [ca.vertcat(qp, dqp)]), list(_REASONS),
-                ca.Function(f"o_{d.name}", [x, par], [u, lam])))
+                ca.Function(f"o_{d.name}", [x, par], [u, lam, v])))
         flow = None
         if integrator == "rk4":
             h = step if step is not None else min(1e-3, 0.05 / max(gains.eps, 1.0))
@@ -152,6 +179,32 @@ class HybridSimulator:
         elif integrator != "rk45":
             raise ValueError(f"integrator must be 'rk4' or 'rk45', not {integrator!r}")
         return controllers, funcs, flow, [fd.outputs for fd in flow_domains]
+
+    def gait_parameters(self, gait, d_traj, human_index, alpha_h=None) -> np.ndarray:
+        """The flow's parameter vector of one domain: (vec(alpha), beta, v_d, vec(alpha_h)[,
+        vec(orbit)]); ``alpha_h`` (n_h, HUMAN_DEGREE+1) overrides the human posture."""
+        vd = gait.v_d if np.isfinite(gait.v_d) else 0.0
+        outs_theta = None
+        q = d_traj.q
+        # phase at the gait's nodes (for the human-posture and orbit fits)
+        from gaitopt.hzd.outputs import DomainOutputs, OutputSpec
+        key = (self.model.hash, d_traj.phase_point, d_traj.stance_point, d_traj.name)
+        if key not in _THETA:
+            _THETA[key] = DomainOutputs(self.model, OutputSpec(tuple(d_traj.outputs), False,
+                                                               d_traj.phase_point,
+                                                               d_traj.stance_point),
+                                        d_traj.alpha.shape[1] - 1, d_traj.name).theta
+        outs_theta = _THETA[key]
+        th = np.asarray(outs_theta.map(q.shape[1])(q)).reshape(-1)
+        s_nodes = (th - d_traj.beta[0]) / (d_traj.beta[1] - d_traj.beta[0])
+        if alpha_h is None:
+            alpha_h = human_bezier(d_traj, human_index, s_nodes, HUMAN_DEGREE)
+        parts = [d_traj.alpha.reshape(-1, order="F"), d_traj.beta, [vd],
+                 np.asarray(alpha_h, float).reshape(-1, order="F")]
+        if self.decentralized:
+            cq, cdq = orbit_fit(d_traj, s_nodes, ORBIT_DEGREE)
+            parts.append(np.hstack([cq, cdq]).reshape(-1, order="F"))
+        return np.concatenate(parts)
 
     def _t_max(self, i: int) -> float:
         return self.limits.time_factor * max(self.gait.domains[i].duration, 1e-3)
@@ -183,7 +236,7 @@ class HybridSimulator:
                         atol=self.atol, events=events, dense_output=False, max_step=t_max / 20)
         us, lams = [], []
         for col in sol.y.T:
-            _, _, u, lam = ev(col)
+            _, _, u, lam, _v = ev(col)
             us.append(np.atleast_1d(u))
             lams.append(np.atleast_1d(lam))
         result.segments.append(DomainSegment(self.gait.domains[i].name, sol.t, sol.y,
@@ -221,6 +274,9 @@ class HybridSimulator:
                 res.reason = (self._reasons[k] if k > 0 else
                               "the state became non-finite" if k == -2 else
                               f"domain {name} did not reach its guard within {t_max[i]:.2f} s")
+                if k == 6:
+                    res.reason += self._which_joint(run.domains[-1].x_event)
+                res.reason += f" (domain {name}, t = {t:.3f} s)"
                 return res
             x_end = run.x_minus
             x_new = self.flow.integrators[-1].reset(x_end)
@@ -237,14 +293,26 @@ class HybridSimulator:
             res.completed_steps += 1
         return res
 
+    def _which_joint(self, x) -> str:
+        m = self.model
+        nb = len(m.spec.base.coordinates)
+        q = x[nb:m.n_q]
+        lim = m.joint_limits
+        over = np.maximum(lim[:, 0] - q, q - lim[:, 1])
+        j = int(np.argmax(over))
+        return (f": {m.coordinates[nb + j]} = {np.rad2deg(q[j]):.1f} deg, limits "
+                f"[{np.rad2deg(lim[j, 0]):.0f}, {np.rad2deg(lim[j, 1]):.0f}] deg")
+
     def _segment(self, i, t, X, record) -> DomainSegment:
-        if record and X.shape[1]:
-            U, L = self._outputs[i].map(X.shape[1])(X, self.params[i])
-            U, L = np.atleast_2d(np.asarray(U)), np.atleast_2d(np.asarray(L))
+        N = X.shape[1]
+        if record and N:
+            U, L, V = (np.asarray(o).reshape(-1, N)
+                       for o in self._outputs[i].map(N)(X, self.params[i]))
         else:
-            U = np.zeros((self.model.n_u, X.shape[1]))
-            L = np.zeros((self.model.hybrid[i].contact.n_c, X.shape[1]))
-        return DomainSegment(self.gait.domains[i].name, t, X, U, L)
+            U = np.zeros((self.model.n_u, N))
+            L = np.zeros((self.model.hybrid[i].contact.n_c, N))
+            V = np.zeros((self.model.n_h, N))
+        return DomainSegment(self.gait.domains[i].name, t, X, U, L, V)
 
     def _run_scipy(self, x_plus, steps) -> SimulationResult:
         """The reference path: scipy RK45 with its own event location (slow, for tests)."""

@@ -1,0 +1,73 @@
+"""Closed loop of the human-exoskeleton model (exo_flatfoot): the centralised controller with the
+human's posture outputs, the decentralised controller of Sec. V, and speed regulation through
+torso lean (Sec. IV). CasADi's VM is used (compiled=False) so the tests compile nothing."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gaitopt.library.interpolate import GaitLibrary
+from gaitopt.library.io import read_library
+from gaitopt.model import load_model
+from gaitopt.verify.controller import Gains
+from gaitopt.verify.regulate import regulate
+from gaitopt.verify.simulate import HybridSimulator, Limits
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def setup():
+    lib = read_library(ROOT / "gait_library" / "exo_flatfoot.h5")
+    model = load_model(ROOT / "configs" / "models" / "exo_flatfoot.yaml")
+    mu = json.loads(lib.config_json)["gait"]["friction_coefficient"]
+    return model, lib, Limits(friction_coefficient=float(mu))
+
+
+@pytest.mark.parametrize("decentralized", [False, True])
+def test_the_closed_loop_walks_the_library_gait(setup, decentralized):
+    model, lib, limits = setup
+    gait = lib.gaits[1]
+    sim = HybridSimulator(model, gait, limits=limits, compiled=False,
+                          decentralized=decentralized)
+    r = sim.run(steps=2)
+    assert not r.fell, r.reason
+    for T in r.step_times:
+        assert T == pytest.approx(gait.step_duration, rel=2e-3)
+    # the library gait keeps the human rigid through impacts, the simulated human is free:
+    # its joints move by less than a milliradian and the orbit is kept to ~1e-3
+    assert np.max(np.abs(r.x_minus[-1] - gait.x_minus)) < 2e-3
+    hum = [model.coordinates.index(j) for j in model.human_joints]
+    assert np.max(np.abs(np.concatenate([s.x[hum] for s in r.segments], axis=1))) < 1e-3
+
+
+def test_decentralised_controllers_see_only_their_own_states(setup):
+    """Perturb the human torso: the exoskeleton controller (which assumes the human on the
+    orbit) and the centralised one apply different exoskeleton torques at that state."""
+    model, lib, limits = setup
+    gait = lib.gaits[1]
+    x = np.array(gait.x_plus)
+    x[model.coordinates.index("torso_pitch")] += 0.05
+    outs = []
+    for dec in (False, True):
+        sim = HybridSimulator(model, gait, limits=limits, compiled=False, decentralized=dec)
+        u, lam, v = (np.asarray(o).reshape(-1) for o in sim._outputs[0](x, sim.params[0]))
+        outs.append((u, v))
+    assert np.max(np.abs(outs[0][0] - outs[1][0])) > 1e-3
+
+
+def test_speed_regulation_reaches_the_requested_speeds(setup):
+    model, lib, limits = setup
+    glib = GaitLibrary(lib.gaits)
+    # eps = 10 1/s: with eps = 20 the gait switches push the COP out of the sole (measured)
+    res = regulate(model, glib, [(0.15, 2), (0.25, 10)], gains=Gains(eps=10.0), limits=limits,
+                   compiled=False, keep_segments=False)
+    assert not res.fell, res.reason
+    final = res.steps[-1]
+    assert final.average_speed == pytest.approx(0.25, abs=0.02)
+    assert all(s.cop_margin > 0 for s in res.steps)        # ZMP inside the sole
+    assert all(s.friction_ratio < 1 for s in res.steps)    # inside the friction cone
+    # the user leaned forward to speed up
+    assert max(abs(s.torso_desired) for s in res.steps) > np.deg2rad(0.5)

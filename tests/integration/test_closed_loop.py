@@ -159,3 +159,34 @@ def test_verify_cli_writes_the_certificate_and_keeps_the_gaits(tmp_path, capsys)
     assert bool(ver["2"]["interpolated"]) and ver["2"]["spectral_radius"] < 1.0
     assert (tmp_path / "two_eigenvalues.png").exists()
     assert "0.475" in text
+
+
+def test_generate_verify_and_simulate_cli(tmp_path, capsys):
+    import h5py
+
+    from gaitopt.cli import main
+    from gaitopt.library.io import read_library
+
+    out = tmp_path / "one.h5"
+    rc = main(["generate", str(RUN), "-o", str(out), "--set", "library.speeds_mps=[0.5]",
+               "--set", "library.seed_speed_mps=0.5", "--verify", "--verify-steps", "1"])
+    assert rc == 0, capsys.readouterr()
+    ver = read_library(out).verification
+    assert ver["0"]["stable"] and ver["jacobian"] == "variational"
+    stem = tmp_path / "sim"
+    rc = main(["simulate", str(out), "--speed", "0.5", "--steps", "2", "--perturb",
+               "q.torso_pitch=0.03,dq.stance_hip=-0.2", "-o", str(stem)])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    with h5py.File(stem.with_suffix(".h5")) as f:
+        assert f.attrs["format"] == "gaitopt-trajectory" and f.attrs["complete"]
+        assert f.attrs["completed_steps"] == 2 and len(f["steps/hip_speed"]) == 2
+        assert f["segments/0/q"].shape[0] == 7
+    for what in ("phase", "outputs", "speed", "torques", "contact"):
+        assert (tmp_path / f"sim_{what}.png").exists()
+    assert stem.with_suffix(".gif").stat().st_size > 0
+    # bad perturbation: exit 2 naming the key and what is allowed
+    rc = main(["simulate", str(out), "--speed", "0.5", "--perturb", "q.elbow=1", "-o",
+               str(stem), "--no-animation"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "q.elbow" in err and "q.torso_pitch" in err

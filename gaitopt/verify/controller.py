@@ -45,10 +45,11 @@ class Gains:
 class DomainController:
     """IO-linearising controller of one domain.
 
-    Functions (MX): ``io(q, dq, s, ds, alpha, beta, v_d, alpha_h) -> w`` the inputs (u, v) of the
-    IO-linearising law with Lie derivatives at (q, dq) and the desired outputs at phase s, ds/dt;
-    ``closed_loop(q, dq, alpha, beta, v_d, alpha_h) -> (ddq, lam, u, v)`` the centralised loop.
-    ``alpha`` (n_y2, M+1) rad, ``beta`` (2,) m, ``v_d`` m/s, ``alpha_h`` (n_h, M_h+1) rad."""
+    Functions (MX): ``io(q, dq, s, ds, alpha, beta, v_d, alpha_h, k) -> w`` the inputs (u, v) of
+    the IO-linearising law with Lie derivatives at (q, dq) and the desired outputs at phase s,
+    ds/dt; ``closed_loop(q, dq, alpha, beta, v_d, alpha_h, k) -> (ddq, lam, u, v)`` the
+    centralised loop. ``alpha`` (n_y2, M+1) rad, ``beta`` (2,) m, ``v_d`` m/s, ``alpha_h``
+    (n_h, M_h+1) rad, ``k`` = (eps, kbar_p) 1/s."""
 
     def __init__(self, model, domain, outputs: list[str], degree: int, velocity: bool,
                  phase_point: str, stance_point: str | None, gains: Gains = Gains(),
@@ -89,7 +90,10 @@ class DomainController:
         span = beta[1] - beta[0]
         dds_f = (Jth @ a + ca.jacobian(dth, q) @ dq) / span    # d2s/dt2 = dds_f + dds_g w
         dds_g = Jth @ G / span
-        eps = gains.eps
+        # the gains are inputs of the Functions ("k" = (eps, kbar_p)), so compiled code serves
+        # every gain; ``gains`` supplies their values and the (structural) saturation
+        kg = ca.MX.sym("k", 2)
+        eps, kbar = kg[0], kg[1]
 
         def position_rows(h0, al):
             H = ca.jacobian(h0, q)
@@ -103,7 +107,7 @@ class DomainController:
 
         rows_f, rows_g = [], []
         if velocity:
-            rows_f.append(Jth @ a + ca.jacobian(dth, q) @ dq + gains.kbar_p * (dth - vd))
+            rows_f.append(Jth @ a + ca.jacobian(dth, q) @ dq + kbar * (dth - vd))
             rows_g.append(Jth @ G)
         f2, g2 = position_rows(self.outs.h0(q), alpha)
         rows_f.append(f2)
@@ -117,8 +121,8 @@ class DomainController:
         w = -ca.solve(Lg_all, Lf_all, "symbolicqr")
         if gains.u_max is not None:
             w = ca.vertcat(ca.fmin(ca.fmax(w[:nu], -gains.u_max), gains.u_max), w[nu:])
-        ins = [q, dq, s_in, ds_in, alpha, beta, vd, alpha_h]
-        names = ["q", "dq", "s", "ds", "alpha", "beta", "v_d", "alpha_h"]
+        ins = [q, dq, s_in, ds_in, alpha, beta, vd, alpha_h, kg]
+        names = ["q", "dq", "s", "ds", "alpha", "beta", "v_d", "alpha_h", "k"]
         self.io = ca.Function(f"io_{domain.name}", ins, [w], names, ["w"])
         self.decoupling = ca.Function(f"A_{domain.name}", ins, [Lg_all], names, ["A"])
         # the constrained dynamics under any inputs w
@@ -128,16 +132,16 @@ class DomainController:
                                     ["ddq", "lam"])
         s_q = (theta - beta[0]) / span
         ds_q = dth / span
-        w_c = self.io(q, dq, s_q, ds_q, alpha, beta, vd, alpha_h)
+        w_c = self.io(q, dq, s_q, ds_q, alpha, beta, vd, alpha_h, kg)
         self.closed_loop = ca.Function(
-            f"cl_{domain.name}", [q, dq, alpha, beta, vd, alpha_h],
+            f"cl_{domain.name}", [q, dq, alpha, beta, vd, alpha_h, kg],
             [a + G @ w_c, lam_a + lam_G @ w_c, w_c[:nu], w_c[nu:]],
-            ["q", "dq", "alpha", "beta", "v_d", "alpha_h"], ["ddq", "lam", "u", "v"])
+            ["q", "dq", "alpha", "beta", "v_d", "alpha_h", "k"], ["ddq", "lam", "u", "v"])
         self._syms = dict(q=q, dq=dq, s=s_q, ds=ds_q, alpha=alpha, beta=beta, vd=vd,
-                          alpha_h=alpha_h)
+                          alpha_h=alpha_h, k=kg)
 
     def decentralised_loop(self, orbit_degree: int = 8) -> ca.Function:
-        """(q, dq, alpha, beta, v_d, alpha_h, orbit) -> (ddq, lam, u, v) of Sec. V. ``orbit``
+        """(q, dq, alpha, beta, v_d, alpha_h, k, orbit) -> (ddq, lam, u, v) of Sec. V. ``orbit``
         (n_q, 2 (D+1)) holds Bézier coefficients of the gait's q(s) and dq/ds(s)
         (:func:`orbit_fit`); the exoskeleton controller sees the human states on the orbit, the
         human controller the exoskeleton joint states on it; both use the measured phase."""
@@ -161,14 +165,14 @@ class DomainController:
         dq_exo_view = E @ dq + H @ dqo
         q_hum_view = q - Ej @ q + Ej @ qo     # exoskeleton joint states on the orbit
         dq_hum_view = dq - Ej @ dq + Ej @ dqo
-        args = (S["alpha"], S["beta"], S["vd"], S["alpha_h"])
+        args = (S["alpha"], S["beta"], S["vd"], S["alpha_h"], S["k"])
         w_e = self.io(q_exo_view, dq_exo_view, s, ds, *args)
         w_h = self.io(q_hum_view, dq_hum_view, s, ds, *args)
         w = ca.vertcat(w_e[:nu], w_h[nu:])
         ddq, lam = self.dynamics(q, dq, w)
         return ca.Function(f"dcl_{self.domain.name}", [q, dq, *args, op],
                            [ddq, lam, w[:nu], w[nu:]],
-                           ["q", "dq", "alpha", "beta", "v_d", "alpha_h", "orbit"],
+                           ["q", "dq", "alpha", "beta", "v_d", "alpha_h", "k", "orbit"],
                            ["ddq", "lam", "u", "v"])
 
 

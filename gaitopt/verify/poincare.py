@@ -3,7 +3,9 @@
 The section is the last domain's guard (pre-impact states x^-), restricted to that domain's contact
 manifold. A chart of it: the coordinates and rates that the contact does not fix (the contact rows
 are solved for the first base coordinates and rates), less one coordinate eliminated by the guard
-(the one the guard depends on most), so its dimension is 2 (n_q - n_c) - 1. The Jacobian of
+(the one the guard depends on most), so its dimension is 2 (n_q - n_c) - 1, plus one per angle
+row of a flat-foot contact (the stance foot keeps the angle it landed with: a state of the
+map). The Jacobian of
 P: x^-_k -> x^-_{k+1} in that chart comes from the variational equations of the hybrid flow with
 the saltation correction at every event and the reset Jacobians (:mod:`gaitopt.verify.flow`), or
 by central finite differences (``jacobian="fd"``, for cross-checks and step studies); the fixed
@@ -65,7 +67,12 @@ class GuardChart:
             raise ValueError("the chart solves the contact rows for the floating-base coordinates")
         self.a_ref = np.atleast_1d(call(c.constraint, x_ref[:n]))
         self.x_ref = np.array(x_ref, float)
-        free_q = list(range(self.n_c, n))
+        # position rows are fixed by the change of frame at every step (the stance point is the
+        # origin); an angle row (a flat foot) is not: the stance foot keeps the angle it landed
+        # with, so that angle is a state of the return map and stays a chart coordinate
+        self.pos_rows = [i for i, r in enumerate(c.row_names) if not r.endswith(".angle")]
+        self.n_pos = len(self.pos_rows)
+        free_q = list(range(self.n_pos, n))
         free_dq = [n + i for i in range(self.n_c, n)]
         self.free = free_q + free_dq
         # eliminate the free coordinate the guard depends on most
@@ -80,7 +87,8 @@ class GuardChart:
         self.dependent = [j for j in range(2 * n) if j not in self.chart]
         xs = ca.MX.sym("x", 2 * n)
         q, dq = xs[:n], xs[n:]
-        cons = ca.vertcat(c.constraint(q), c.A(q) @ dq, d.guard.function(q, dq, ca.DM.zeros(n)))
+        cons = ca.vertcat(c.constraint(q)[self.pos_rows], c.A(q) @ dq,
+                          d.guard.function(q, dq, ca.DM.zeros(n)))
         self._cons_jac = ca.Function("section_jac", [xs], [ca.jacobian(cons, xs)])
 
     def tangent(self, x: np.ndarray) -> np.ndarray:
@@ -102,15 +110,16 @@ class GuardChart:
         return float(call(self.domain.guard.function, x[:n], x[n:], np.zeros(n)))
 
     def _complete(self, x: np.ndarray) -> np.ndarray:
-        """Solve the contact rows for the first base coordinates and rates."""
-        n, k = self.n, self.n_c
+        """Solve the contact's position rows for the first base coordinates and all its rows
+        (A dq = 0) for the base rates."""
+        n, k, kp, rows = self.n, self.n_c, self.n_pos, self.pos_rows
         x = x.copy()
         for _ in range(20):
-            r = np.atleast_1d(call(self.c.constraint, x[:n])) - self.a_ref
+            r = (np.atleast_1d(call(self.c.constraint, x[:n])) - self.a_ref)[rows]
             if np.max(np.abs(r)) < 1e-13:
                 break
-            A = np.atleast_2d(call(self.c.A, x[:n]))
-            x[:k] -= np.linalg.solve(A[:, :k], r)
+            A = np.atleast_2d(call(self.c.A, x[:n]))[rows]
+            x[:kp] -= np.linalg.solve(A[:, :kp], r)
         A = np.atleast_2d(call(self.c.A, x[:n]))
         x[n:n + k] = -np.linalg.solve(A[:, :k], A[:, k:] @ x[n + k:])
         return x

@@ -107,16 +107,20 @@ class HybridSimulator:
             # faster; the exoskeleton models take minutes to compile, so they default to the VM
             from gaitopt.model.codegen import compiler
             compiled = compiler() is not None and model.n_q <= COMPILE_MAX_NQ
-        key = (model.hash, float(gait.slope), gains, limits, hip_point, integrator, step,
+        # the gains are flow parameters: one build (and one compilation) serves every eps
+        # and kbar_p; only the saturation and the step size (which follows eps) are structural
+        h = step if step is not None else min(1e-3, 0.05 / max(gains.eps, 1.0))
+        key = (model.hash, float(gait.slope), gains.u_max, limits, hip_point, integrator, h,
                bool(compiled), bool(decentralized),
                tuple((tuple(d.outputs), d.alpha.shape, d.velocity_output, d.phase_point,
                       d.stance_point) for d in gait.domains))
         if key not in _BUILT:
-            _BUILT[key] = self._build(integrator, step, bool(compiled))
+            _BUILT[key] = self._build(integrator, h, bool(compiled))
         self.controllers, self.funcs, self.flow, self._outputs = _BUILT[key]
         self._reasons = list(_REASONS)
 
     def _build(self, integrator, step, compiled):
+        """Closed-loop Functions and the flow of every domain (``step``: the RK4 step, s)."""
         model, gait, gains, limits = self.model, self.gait, self.gains, self.limits
         n = model.n_q
         controllers, funcs, flow_domains, n_p = [], [], [], []
@@ -134,17 +138,20 @@ class HybridSimulator:
             nah = model.n_h * (ctl.human_degree + 1)
             n_orbit = n * 2 * (ORBIT_DEGREE + 1) if self.decentralized else 0
             # (vec(alpha), beta, v_d, vec(alpha_h), vec(orbit)): the gait's parameters
-            par = ca.MX.sym("p", na + 3 + nah + n_orbit)
+            par = ca.MX.sym("p", na + 5 + nah + n_orbit)
             alpha = ca.reshape(par[:na], *d_traj.alpha.shape)
             beta, vd_sym = par[na:na + 2], par[na + 2]
-            alpha_h = ca.reshape(par[na + 3:na + 3 + nah], model.n_h, ctl.human_degree + 1)
+            kg = par[na + 3:na + 5]            # (eps, kbar_p): parameters, not constants
+            o = na + 5
+            alpha_h = ca.reshape(par[o:o + nah], model.n_h, ctl.human_degree + 1)
             n_p.append(par.numel())
             if self.decentralized:
-                orbit = ca.reshape(par[na + 3 + nah:], n, 2 * (ORBIT_DEGREE + 1))
+                orbit = ca.reshape(par[o + nah:], n, 2 * (ORBIT_DEGREE + 1))
                 ddq, lam, u, v = ctl.decentralised_loop(ORBIT_DEGREE)(q, dq, alpha, beta,
-                                                                      vd_sym, alpha_h, orbit)
+                                                                      vd_sym, alpha_h, kg,
+                                                                      orbit)
             else:
-                ddq, lam, u, v = ctl.closed_loop(q, dq, alpha, beta, vd_sym, alpha_h)
+                ddq, lam, u, v = ctl.closed_loop(q, dq, alpha, beta, vd_sym, alpha_h, kg)
             c = d.contact
             ix, iy = c.row_names.index(f"{c.point}.x"), c.row_names.index(f"{c.point}.y")
             F = ca.vertcat(lam[ix], lam[iy])
@@ -174,8 +181,7 @@ class HybridSimulator:
                 ca.Function(f"o_{d.name}", [x, par], [u, lam, v])))
         flow = None
         if integrator == "rk4":
-            h = step if step is not None else min(1e-3, 0.05 / max(gains.eps, 1.0))
-            flow = HybridFlow(flow_domains, 2 * n, n_p, h, compiled=compiled)
+            flow = HybridFlow(flow_domains, 2 * n, n_p, step, compiled=compiled)
         elif integrator != "rk45":
             raise ValueError(f"integrator must be 'rk4' or 'rk45', not {integrator!r}")
         return controllers, funcs, flow, [fd.outputs for fd in flow_domains]
@@ -200,6 +206,7 @@ class HybridSimulator:
         if alpha_h is None:
             alpha_h = human_bezier(d_traj, human_index, s_nodes, HUMAN_DEGREE)
         parts = [d_traj.alpha.reshape(-1, order="F"), d_traj.beta, [vd],
+                 [self.gains.eps, self.gains.kbar_p],
                  np.asarray(alpha_h, float).reshape(-1, order="F")]
         if self.decentralized:
             cq, cdq = orbit_fit(d_traj, s_nodes, ORBIT_DEGREE)

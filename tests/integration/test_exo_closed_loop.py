@@ -71,3 +71,17 @@ def test_speed_regulation_reaches_the_requested_speeds(setup):
     assert all(s.friction_ratio < 1 for s in res.steps)    # inside the friction cone
     # the user leaned forward to speed up
     assert max(abs(s.torso_desired) for s in res.steps) > np.deg2rad(0.5)
+
+
+def test_flat_foot_gait_poincare_map(setup):
+    """The stance foot keeps the angle it landed with: the chart carries that angle (dimension
+    2 (n - n_c) - 1 + 1); the 0.20 m/s gait is then locally exponentially stable, as a 12-step
+    simulation also shows (its x^- settles instead of alternating)."""
+    from gaitopt.verify.poincare import analyse
+
+    model, lib, limits = setup
+    gait = lib.gaits[3]
+    res = analyse(HybridSimulator(model, gait, limits=limits, compiled=False))
+    assert res.jacobian.shape == (2 * (model.n_q - 3),) * 2
+    assert res.residual < 1e-8
+    assert res.stable and res.spectral_radius > 0.1

@@ -261,19 +261,25 @@ def cmd_simulate(args) -> int:
     gait = glib.at(args.speed)
     mu = json.loads(lib.config_json).get("gait", {}).get("friction_coefficient", 0.7)
     limits = Limits(friction_coefficient=float(mu))
+    x_start = gait.x_plus
+    if args.ground_slope is not None:
+        from gaitopt.verify.trajectory import on_ramp
+
+        model, gait, x_start = on_ramp(parse_yaml(lib.model_yaml, args.file), gait,
+                                       args.ground_slope, args.file)
     if args.decentralized and model.n_h == 0:
         raise ConfigError.single("--decentralized", "", "needs a model with human inputs",
                                  value=model.name, allowed="a human-exoskeleton library")
     sim = HybridSimulator(model, gait, Gains(eps=args.eps), limits,
                           decentralized=args.decentralized)
     dx = parse_perturbation(model, args.perturb)
-    x0 = project_to_contact(model, model.hybrid[0], gait.x_plus + dx, gait.x_plus)
+    x0 = project_to_contact(model, model.hybrid[0], x_start + dx, x_start)
     res = sim.run(x0, steps=args.steps)
     stem = args.output or Path("simulations") / f"{Path(args.file).stem}_v{args.speed:.3f}"
     stem = Path(stem)
     h5 = write_trajectory(stem.with_suffix(".h5"), model, gait, res,
                           {"library": str(args.file), "speed_mps": args.speed,
-                           "slope_rad": slope, "eps": args.eps,
+                           "slope_rad": gait.slope, "eps": args.eps,
                            "perturbation": args.perturb or ""})
     print(f"wrote {h5}")
     for p in plot_simulation(model, gait, res, sim, stem):
@@ -393,6 +399,9 @@ def build_parser() -> argparse.ArgumentParser:
                      "the gait is interpolated (eqs. 15-16)")
     sim.add_argument("--slope", type=float, help="rad (default: the library's first slope)")
     sim.add_argument("--steps", type=int, default=10)
+    sim.add_argument("--ground-slope", type=float, help="walk the library's gaits on a ground "
+                     "of this slope (rad, positive uphill), the swing foot kept parallel to it "
+                     "(Sec. VI-D)")
     sim.add_argument("--perturb", help="initial-state increments, e.g. "
                      "q.torso_pitch=0.05,dq.stance_hip=-0.3 (SI units)")
     sim.add_argument("--eps", type=float, default=20.0, help="output gain eps (1/s)")

@@ -121,6 +121,32 @@ class ContactMode:
         normal, _ = self.normal_tangent(lam)
         return lam[self.row_names.index(f"{self.angle_link}.angle")] / normal
 
+    def project(self, x, a_ref, rows=None, max_iter: int = 30):
+        """State ``x`` (2 n_q,) moved onto this contact: the first base coordinates solve the
+        constraint ``rows`` (default all) for the values ``a_ref`` (Newton), and the first n_c
+        base rates solve A dq = 0 (m, rad, m/s, rad/s)."""
+        from gaitopt.numeric import call
+
+        n, k = self.model.n_q, self.n_c
+        rows = list(range(k)) if rows is None else list(rows)
+        kp = len(rows)
+        x = np.array(x, float)
+        a_ref = np.asarray(a_ref, float).reshape(-1)
+        for _ in range(max_iter):
+            r = (np.atleast_1d(call(self.constraint, x[:n])) - a_ref)[rows]
+            if np.max(np.abs(r), initial=0.0) < 1e-13:
+                break
+            A = np.atleast_2d(call(self.A, x[:n]))[rows]
+            x[:kp] -= np.linalg.solve(A[:, :kp], r)
+        A = np.atleast_2d(call(self.A, x[:n]))
+        x[n:n + k] = -np.linalg.solve(A[:, :k], A[:, k:] @ x[n + k:])
+        return x
+
+    @property
+    def position_rows(self) -> list[int]:
+        """Indices of the constraint rows that are point coordinates (not a foot angle)."""
+        return [i for i, r in enumerate(self.row_names) if not r.endswith(".angle")]
+
     def foot_span(self) -> tuple[float, float]:
         """(back, front) extent (m) of a flat foot's sole measured along the foot frame's x axis
         from the constrained point: the range the centre of pressure may take."""

@@ -112,17 +112,7 @@ class GuardChart:
     def _complete(self, x: np.ndarray) -> np.ndarray:
         """Solve the contact's position rows for the first base coordinates and all its rows
         (A dq = 0) for the base rates."""
-        n, k, kp, rows = self.n, self.n_c, self.n_pos, self.pos_rows
-        x = x.copy()
-        for _ in range(20):
-            r = (np.atleast_1d(call(self.c.constraint, x[:n])) - self.a_ref)[rows]
-            if np.max(np.abs(r)) < 1e-13:
-                break
-            A = np.atleast_2d(call(self.c.A, x[:n]))[rows]
-            x[:kp] -= np.linalg.solve(A[:, :kp], r)
-        A = np.atleast_2d(call(self.c.A, x[:n]))
-        x[n:n + k] = -np.linalg.solve(A[:, :k], A[:, k:] @ x[n + k:])
-        return x
+        return self.c.project(x, self.a_ref, self.pos_rows, max_iter=20)
 
     def to_state(self, xi: np.ndarray) -> np.ndarray:
         """Chart coordinates -> a full pre-impact state on the section."""

@@ -52,22 +52,10 @@ def project_to_contact(model, domain, x: np.ndarray, x_ref: np.ndarray) -> np.nd
     """Move the base coordinates and rates of ``x`` so the contact of ``domain`` holds as in
     ``x_ref`` (positions) and its velocity constraint A dq = 0 (a perturbed joint angle then
     keeps the stance foot on the ground instead of lifting it)."""
-    n = model.n_q
     c = domain.contact
-    k = c.n_c
-    if model.spec.base.type != "floating" or k > 3:
+    if model.spec.base.type != "floating" or c.n_c > 3:
         return x
-    a_ref = np.atleast_1d(call(c.constraint, x_ref[:n]))
-    x = np.array(x, float)
-    for _ in range(30):
-        r = np.atleast_1d(call(c.constraint, x[:n])) - a_ref
-        if np.max(np.abs(r)) < 1e-13:
-            break
-        A = np.atleast_2d(call(c.A, x[:n]))
-        x[:k] -= np.linalg.solve(A[:, :k], r)
-    A = np.atleast_2d(call(c.A, x[:n]))
-    x[n:n + k] = -np.linalg.solve(A[:, :k], A[:, k:] @ x[n + k:])
-    return x
+    return c.project(x, np.atleast_1d(call(c.constraint, x_ref[:model.n_q])))
 
 
 @dataclass
@@ -317,3 +305,50 @@ def _save(fig, stem: Path, what: str) -> Path:
     fig.tight_layout()
     style.save(fig, p)
     return p
+
+
+def on_ramp(model_data: dict, gait, slope: float, source=None):
+    """The model on a ground of ``slope`` rad (positive uphill), the gait with its foot-angle
+    outputs turned by the slope (the exoskeleton senses the slope and keeps the swing foot
+    parallel to the ground, Sec. VI-D of the HZD exoskeleton paper) and the gait's start state
+    with the stance foot flat on the ramp (its ankle turned, the rest of the posture kept).
+    Returns (model, gait, x0). The gait's other outputs are unchanged (designed for flat
+    ground)."""
+    import copy
+
+    from gaitopt.model import build_model, parse_model_spec
+
+    data = copy.deepcopy(model_data)
+    data["ground_slope"] = {"value": float(slope), "unit": "rad",
+                            "source": "assumed: the ramp of a gaitopt simulate run"}
+    model = build_model(parse_model_spec(data, source))
+    g = copy.deepcopy(gait)
+    g.slope = float(slope)
+    feet = {c.angle_link for c in model.contacts.values() if c.angle_link}
+    for d in g.domains:
+        for j, name in enumerate(d.outputs):
+            if name.endswith(".angle") and name[:-6] in feet:
+                d.alpha[j] = d.alpha[j] + slope
+    n = model.n_q
+    x = np.array(g.x_plus, float)
+    c = model.hybrid[0].contact
+    if c.angle_link is not None:
+        link = c.angle_link
+        li = model.link_names.index(link)
+        joint = model.spec.links[link].joint.name
+        k = model.coordinates.index(joint)
+        for _ in range(30):
+            ang = float(np.asarray(call(model.link_frames, x[:n])).reshape(3, -1)[2, li])
+            r = ang - slope
+            if abs(r) < 1e-13:
+                break
+            e = np.zeros(n)
+            e[k] = 1e-7
+            d_ang = (float(np.asarray(call(model.link_frames, x[:n] + e)).reshape(3, -1)[2, li])
+                     - ang) / 1e-7
+            x[k] -= r / d_ang
+    a_ref = np.atleast_1d(call(c.constraint, x[:n]))
+    for i, row in enumerate(c.row_names):
+        if not row.endswith(".angle"):
+            a_ref[i] = 0.0          # the stance point at the origin, on the ground line
+    return model, g, c.project(x, a_ref, c.position_rows)

@@ -85,3 +85,26 @@ def test_flat_foot_gait_poincare_map(setup):
     assert res.jacobian.shape == (2 * (model.n_q - 3),) * 2
     assert res.residual < 1e-8
     assert res.stable and res.spectral_radius > 0.1
+
+
+def test_ramp_start_state_stands_on_the_ramp(setup):
+    from gaitopt.config import parse_yaml
+    from gaitopt.numeric import call
+    from gaitopt.verify.trajectory import on_ramp
+
+    _, lib, _ = setup
+    gait = lib.gaits[3]
+    slope = np.deg2rad(5.0)
+    model, g, x0 = on_ramp(parse_yaml(lib.model_yaml, "lib"), gait, slope)
+    n = model.n_q
+    c = model.hybrid[0].contact
+    a = np.atleast_1d(call(c.constraint, x0[:n]))
+    for i, row in enumerate(c.row_names):
+        assert a[i] == pytest.approx(slope if row.endswith(".angle") else 0.0, abs=1e-10)
+    assert np.max(np.abs(np.atleast_2d(call(c.A, x0[:n])) @ x0[n:])) < 1e-10
+    # the pelvis stays as designed; the swing-foot angle output is turned by the slope
+    ip = model.coordinates.index("pelvis_pitch")
+    assert x0[ip] == pytest.approx(gait.x_plus[ip], abs=1e-12)
+    j = gait.domains[0].outputs.index("swing_foot.angle")
+    np.testing.assert_allclose(g.domains[0].alpha[j], gait.domains[0].alpha[j] + slope)
+    assert g.slope == slope and gait.slope == 0.0

@@ -287,18 +287,24 @@ class HybridSimulator:
                 return res
             x_end = run.x_minus
             x_new = self.flow.integrators[-1].reset(x_end)
-            res.x_minus.append(x_end)
-            res.x_plus.append(x_new)
-            res.step_times.append(t - t_step)
-            if t - t_step < self.limits.min_step_fraction * self.gait.step_duration:
-                res.fell = True
-                res.reason = (f"the step ended after {t - t_step:.3f} s, less than "
-                              f"{self.limits.min_step_fraction:g} of the gait's "
-                              f"{self.gait.step_duration:.3f} s (stumble)")
+            if self._end_step(res, x_end, x_new, t - t_step):
                 return res
             x = x_new
             res.completed_steps += 1
         return res
+
+    def _end_step(self, res, x_end, x_new, T) -> bool:
+        """Record a step's end; True (and the run marked as fallen) if it was a stumble."""
+        res.x_minus.append(x_end)
+        res.x_plus.append(x_new)
+        res.step_times.append(T)
+        if T < self.limits.min_step_fraction * self.gait.step_duration:
+            res.fell = True
+            res.reason = (f"the step ended after {T:.3f} s, less than "
+                          f"{self.limits.min_step_fraction:g} of the gait's "
+                          f"{self.gait.step_duration:.3f} s (stumble)")
+            return True
+        return False
 
     def _which_joint(self, x) -> str:
         m = self.model
@@ -336,16 +342,9 @@ class HybridSimulator:
                     return res
                 qp, dqp = d.reset.function(x_end[:n], x_end[n:])
                 x_new = np.concatenate([to_numpy(qp), to_numpy(dqp)])
-                if i == len(self.model.hybrid) - 1:
-                    res.x_minus.append(x_end)
-                    res.x_plus.append(x_new)
-                    res.step_times.append(t - t_step)
-                    if t - t_step < self.limits.min_step_fraction * self.gait.step_duration:
-                        res.fell = True
-                        res.reason = (f"the step ended after {t - t_step:.3f} s, less than "
-                                      f"{self.limits.min_step_fraction:g} of the gait's "
-                                      f"{self.gait.step_duration:.3f} s (stumble)")
-                        return res
+                if i == len(self.model.hybrid) - 1 and self._end_step(res, x_end, x_new,
+                                                                      t - t_step):
+                    return res
                 x = x_new
             res.completed_steps += 1
         return res

@@ -115,6 +115,10 @@ class Solver(_Strict):
     constr_viol_tol: float = Field(1e-8, gt=0)
     print_level: int = Field(0, ge=0, le=12)
     warm_start: bool = True
+    warm_bound_push: float = Field(1e-3, gt=0, description="IPOPT's warm_start_bound_push/"
+                                   "frac (primal, slack and multiplier): measured on the rabbit "
+                                   "sweep, 1e-3 converges where 1e-9 stalls (library 34 s -> "
+                                   "15 s)")
     mu_init_warm: float = Field(1e-4, gt=0, description="barrier parameter a warm start "
                                 "begins with")
     warm_max_iter: int = Field(40, ge=1, description="iterations a warm-started solve may take "

@@ -1,8 +1,8 @@
 """IPOPT through casadi ``nlpsol``: built once per NLP, with an explicit success rule.
 
 Two solver instances share one NLP: a cold one (IPOPT defaults) and a warm one that takes the
-neighbouring gait's primal and dual solution (``warm_start_init_point``, small ``mu_init`` and
-bound pushes) and gives up early (``warm_max_iter``): a warm step that does not converge quickly is
+neighbouring gait's primal and dual solution (``warm_start_init_point``, small ``mu_init``,
+bound pushes of 1e-3: 1e-9 stalls on the rabbit sweep's upper speeds) and gives up early (``warm_max_iter``): a warm step that does not converge quickly is
 cheaper to retry through an intermediate speed than to iterate on. Only ``SolveStatus.SUCCEEDED`` (IPOPT ``Solve_Succeeded``) is a success; everything
 else, ``Solved_To_Acceptable_Level`` included, is recorded as a failure with IPOPT's own status.
 """
@@ -86,7 +86,7 @@ class GaitSolver:
 
     def __init__(self, nlp: GaitNLP, *, max_iter: int = 500, tol: float = 1e-8,
                  constr_viol_tol: float = 1e-8, print_level: int = 0, mu_init_warm: float = 1e-4,
-                 warm_max_iter: int = 40):
+                 warm_max_iter: int = 40, warm_push: float = 1e-3):
         self.nlp = nlp
         self.max_iter = max_iter
         base = {"ipopt.max_iter": max_iter, "ipopt.tol": tol,
@@ -99,11 +99,11 @@ class GaitSolver:
         self._warm_opts = dict(base, **{"ipopt.warm_start_init_point": "yes",
                                         "ipopt.max_iter": min(warm_max_iter, max_iter),
                                         "ipopt.mu_init": mu_init_warm,
-                                        "ipopt.warm_start_bound_push": 1e-9,
-                                        "ipopt.warm_start_bound_frac": 1e-9,
-                                        "ipopt.warm_start_slack_bound_push": 1e-9,
-                                        "ipopt.warm_start_slack_bound_frac": 1e-9,
-                                        "ipopt.warm_start_mult_bound_push": 1e-9})
+                                        "ipopt.warm_start_bound_push": warm_push,
+                                        "ipopt.warm_start_bound_frac": warm_push,
+                                        "ipopt.warm_start_slack_bound_push": warm_push,
+                                        "ipopt.warm_start_slack_bound_frac": warm_push,
+                                        "ipopt.warm_start_mult_bound_push": warm_push})
         t0 = time.perf_counter()
         self._nlp_function = nlp.nlp_dict()
         self._cold = None

@@ -80,6 +80,9 @@ class Gait(_Strict):
     step_duration_s: Range = Range(min=0.2, max=3.0)
     step_length_m: Range | None = None
     clearance: Clearance | None = Clearance()
+    joint_limit_margin_rad: float = Field(0.0, ge=0, description="rad kept free inside every "
+                                          "joint limit along the orbit: headroom for the "
+                                          "closed loop's transients (gait switches, slopes)")
     swing_floor_m: float = Field(0.0, ge=0, description="m: the swing foot's ground points stay "
                                  "at least this high at every node inside swing_floor_window "
                                  "(a fraction of each domain): no mid-swing scuffing between "

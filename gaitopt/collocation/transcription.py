@@ -93,7 +93,8 @@ class GaitNLP:
         g = self.problem.gait
         qlb, qub = np.full(n, -10.0), np.full(n, 10.0)
         nb = len(m.spec.base.coordinates)
-        qlb[nb:], qub[nb:] = m.joint_limits[:, 0], m.joint_limits[:, 1]
+        margin = g.joint_limit_margin_rad
+        qlb[nb:], qub[nb:] = m.joint_limits[:, 0] + margin, m.joint_limits[:, 1] - margin
         if m.spec.base.type == "floating":
             qlb[2], qub[2] = -np.pi, np.pi
         else:

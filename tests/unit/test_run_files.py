@@ -42,3 +42,21 @@ def test_bad_run_files(tmp_path):
             load_run_config(p)
         assert any(k.startswith(key) for k in info.value.keys), (label, info.value.keys)
         assert str(p) in str(info.value)
+
+
+def test_joint_limit_margin_and_swing_floor_tighten_the_nlp():
+    import numpy as np
+
+    path = ROOT / "tests" / "data" / "rabbit_small.yaml"
+    base = load_run_config(path)
+    tight = load_run_config(path, overrides=["gait.joint_limit_margin_rad=0.05",
+                                             "gait.swing_floor_m=0.02"])
+    model = load_model(base.model_path(path))
+    a = GaitNLP(GaitProblem(model, base, path), "hermite_simpson")
+    b = GaitNLP(GaitProblem(model, tight, path), "hermite_simpson")
+    nb = len(model.spec.base.coordinates)
+    qa, qb = a.layout["d0.q"], b.layout["d0.q"]
+    np.testing.assert_allclose(qb.lb[nb:], qa.lb[nb:] + 0.05)
+    np.testing.assert_allclose(qb.ub[nb:], qa.ub[nb:] - 0.05)
+    la, lb_ = a.constraints.lower(), b.constraints.lower()
+    assert np.sum(lb_ == 0.02) > 0 and np.sum(la == 0.02) == 0

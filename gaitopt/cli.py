@@ -267,9 +267,11 @@ def cmd_simulate(args) -> int:
 
         model, gait, x_start = on_ramp(parse_yaml(lib.model_yaml, args.file), gait,
                                        args.ground_slope, args.file)
-    if args.decentralized and model.n_h == 0:
-        raise ConfigError.single("--decentralized", "", "needs a model with human inputs",
-                                 value=model.name, allowed="a human-exoskeleton library")
+    if args.decentralized and (model.n_h == 0 or
+                               not set(model.human_joints).isdisjoint(model.robot_joints)):
+        raise ConfigError.single("--decentralized", "", "needs human inputs on the human's own "
+                                 "joints (torso, arms)", value=model.name,
+                                 allowed="a human-exoskeleton library such as exo_flatfoot")
     sim = HybridSimulator(model, gait, Gains(eps=args.eps), limits,
                           decentralized=args.decentralized)
     dx = parse_perturbation(model, args.perturb)

@@ -57,8 +57,14 @@ class DomainController:
         self.model = model
         self.domain = domain
         self.gains = gains
-        n, nu, nh = model.n_q, model.n_u, model.n_h
+        n, nu = model.n_q, model.n_u
+        # the human is a second controlled subsystem when its inputs act on joints of its own
+        # (torso, arms); human torques on the exoskeleton's own joints (exo8's model, same B)
+        # are not controlled here: they are zero, as in the gait
+        own = set(model.human_joints).isdisjoint(model.robot_joints)
+        nh = model.n_h if own else 0
         self.n_h = nh
+        self.human_outputs = bool(nh)
         self.human_degree = human_degree
         self.outs = DomainOutputs(model, OutputSpec(tuple(outputs), velocity, phase_point,
                                                     stance_point), degree, domain.name)
@@ -66,18 +72,19 @@ class DomainController:
         if n_y != nu + nh:
             raise ValueError(f"domain {domain.name!r}: {n_y - nh} gait outputs for {nu} robot "
                              "inputs; the decoupling matrix must be square")
-        self.human_index = [model.coordinates.index(j) for j in model.human_joints]
+        self.human_index = ([model.coordinates.index(j) for j in model.human_joints]
+                            if nh else [])
         q, dq = ca.MX.sym("q", n), ca.MX.sym("dq", n)
         s_in, ds_in = ca.MX.sym("s"), ca.MX.sym("ds")
         alpha = ca.MX.sym("alpha", self.outs.n_y2, degree + 1)
         beta = ca.MX.sym("beta", 2)
         vd = ca.MX.sym("v_d")
-        alpha_h = ca.MX.sym("alpha_h", nh, human_degree + 1)
+        alpha_h = ca.MX.sym("alpha_h", model.n_h, human_degree + 1)
         c = domain.contact
         nc = c.n_c
         M, hb, A = model.mass_matrix(q), model.bias(q, dq), c.A(q)
         K = ca.vertcat(ca.horzcat(M, -A.T), ca.horzcat(A, ca.MX.zeros(nc, nc)))
-        Bw = np.hstack([model.B, model.B_human]) if nh else model.B
+        Bw = np.hstack([model.B, model.B_human]) if nh else np.asarray(model.B)
         rhs = ca.horzcat(ca.vertcat(-hb, -c.dA_dq(q, dq)),
                          ca.vertcat(ca.DM(Bw), ca.DM.zeros(nc, nu + nh)))
         # ddq = a + G w and lam = lam_a + lam_G w, from one KKT solve with several right sides
@@ -135,7 +142,8 @@ class DomainController:
         w_c = self.io(q, dq, s_q, ds_q, alpha, beta, vd, alpha_h, kg)
         self.closed_loop = ca.Function(
             f"cl_{domain.name}", [q, dq, alpha, beta, vd, alpha_h, kg],
-            [a + G @ w_c, lam_a + lam_G @ w_c, w_c[:nu], w_c[nu:]],
+            [a + G @ w_c, lam_a + lam_G @ w_c, w_c[:nu],
+             w_c[nu:] if nh else ca.MX.zeros(model.n_h)],
             ["q", "dq", "alpha", "beta", "v_d", "alpha_h", "k"], ["ddq", "lam", "u", "v"])
         self._syms = dict(q=q, dq=dq, s=s_q, ds=ds_q, alpha=alpha, beta=beta, vd=vd,
                           alpha_h=alpha_h, k=kg)

@@ -95,8 +95,10 @@ class HybridSimulator:
             P[1, self._hip_index] - P[1].min())
         self.integrator = integrator
         self.decentralized = decentralized
-        if decentralized and model.n_h == 0:
-            raise ValueError("the decentralised controller needs a model with human inputs")
+        if decentralized and (model.n_h == 0 or
+                              not set(model.human_joints).isdisjoint(model.robot_joints)):
+            raise ValueError("the decentralised controller needs human inputs on joints of the "
+                             "human's own (torso, arms)")
         human_index = [model.coordinates.index(j) for j in model.human_joints]
         self.params = []
         self.alpha_h = []

@@ -108,3 +108,23 @@ def test_ramp_start_state_stands_on_the_ramp(setup):
     j = gait.domains[0].outputs.index("swing_foot.angle")
     np.testing.assert_allclose(g.domains[0].alpha[j], gait.domains[0].alpha[j] + slope)
     assert g.slope == slope and gait.slope == 0.0
+
+
+def test_exo8_closed_loop_walks_its_three_domains():
+    """exo8's human inputs act on the exoskeleton's own joints (same B): they are not a second
+    controlled subsystem, and the heel -> flat -> toe sequence is walked with the gait's timing."""
+    lib = read_library(ROOT / "gait_library" / "exo8.h5")
+    model = load_model(ROOT / "configs" / "models" / "exo8.yaml")
+    mu = json.loads(lib.config_json)["gait"]["friction_coefficient"]
+    gait = lib.gaits[1]
+    sim = HybridSimulator(model, gait, limits=Limits(friction_coefficient=float(mu)),
+                          compiled=False)
+    assert not sim.controllers[0].human_outputs
+    r = sim.run(steps=1)
+    assert not r.fell, r.reason
+    assert [s.domain for s in r.segments] == [d.name for d in gait.domains]
+    for seg, d in zip(r.segments, gait.domains):
+        assert seg.t[-1] - seg.t[0] == pytest.approx(d.duration, abs=2e-3)
+    with pytest.raises(ValueError, match="human's own"):
+        HybridSimulator(model, gait, limits=Limits(friction_coefficient=float(mu)),
+                        compiled=False, decentralized=True)

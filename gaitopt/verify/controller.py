@@ -184,27 +184,24 @@ class DomainController:
                            ["ddq", "lam", "u", "v"])
 
 
+def bezier_fit(s_nodes, Y, degree: int) -> np.ndarray:
+    """Least-squares Bézier coefficients (rows of Y, degree+1) of samples Y (m, N) at phases
+    s_nodes (N,)."""
+    from gaitopt.hzd.bezier import bernstein
+
+    Bz = np.array([np.asarray(bernstein(float(v), degree)).reshape(-1) for v in s_nodes])
+    return np.linalg.lstsq(Bz, np.asarray(Y, float).T, rcond=None)[0].T
+
+
 def human_bezier(gait_domain, human_index, s_nodes, degree: int = 3) -> np.ndarray:
     """(n_h, degree+1) least-squares Bézier of the gait's human joint angles over its phase
     ``s_nodes`` (zero for a rigid-human gait): the human posture the controller holds."""
-    from gaitopt.hzd.bezier import bernstein
-
-    q = gait_domain.q
-    if not human_index:
-        return np.zeros((0, degree + 1))
-    s = np.asarray(s_nodes, float)
-    Bz = np.array([np.asarray(bernstein(float(v), degree)).reshape(-1) for v in s])
-    return np.linalg.lstsq(Bz, q[human_index].T, rcond=None)[0].T
+    return bezier_fit(s_nodes, gait_domain.q[human_index], degree)
 
 
 def orbit_fit(gait_domain, s_nodes: np.ndarray, degree: int = 8) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares Bézier fits (n_q, degree+1) of the orbit's q(s) and dq/ds(s) over the
     phase at the gait's nodes (for the decentralised controller's view of the other subsystem)."""
-    from gaitopt.hzd.bezier import bernstein
-
-    Bz = np.array([np.asarray(bernstein(float(v), degree)).reshape(-1) for v in s_nodes])
-    cq = np.linalg.lstsq(Bz, gait_domain.q.T, rcond=None)[0].T
     ds_dt = np.gradient(s_nodes, gait_domain.t)
     dq_ds = gait_domain.dq / np.where(np.abs(ds_dt) > 1e-9, ds_dt, 1e-9)
-    cdq = np.linalg.lstsq(Bz, dq_ds.T, rcond=None)[0].T
-    return cq, cdq
+    return bezier_fit(s_nodes, gait_domain.q, degree), bezier_fit(s_nodes, dq_ds, degree)

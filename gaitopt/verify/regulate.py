@@ -91,7 +91,6 @@ def regulate(model, library, profile, *, gains=None, reg: RegulationGains = Regu
                          f"model's human joints {model.human_joints}")
     n = model.n_q
     it = model.coordinates.index(torso)
-    human_index = [model.coordinates.index(j) for j in model.human_joints]
     row_t = model.human_joints.index(torso)
     lo, hi = library.range
     v = float(np.clip(profile[0][0], lo, hi))
@@ -104,13 +103,13 @@ def regulate(model, library, profile, *, gains=None, reg: RegulationGains = Regu
         sim = HybridSimulator(model, gait, gains, limits, decentralized=decentralized,
                               compiled=compiled)
         qT0 = float(x[it])
-        for i, d in enumerate(gait.domains):
+        for i in range(len(gait.domains)):
             # the user's lean: cubic Bézier qT0 -> qT_d with zero end slopes (torso row only;
             # arms as in the gait). Over several domains the lean is spread linearly.
             ah = np.zeros((model.n_h, HUMAN_DEGREE + 1))
             ah[row_t] = [qT0, qT0, qT_d, qT_d] if len(gait.domains) == 1 else \
                 np.linspace(qT0, qT_d, HUMAN_DEGREE + 1)
-            sim.params[i] = sim.gait_parameters(gait, d, human_index, ah)
+            sim.params[i] = sim.gait_parameters(gait, i, ah)
         run = sim.run(x, steps=1)
         if keep_segments:
             res.segments.extend(run.segments)

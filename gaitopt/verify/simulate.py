@@ -67,7 +67,6 @@ _REASONS = ("", "hip below the minimum height (fall)", "normal force below zero"
             "friction cone violated", "phase variable below its range",
             "phase variable above its range", "joint limit exceeded")
 _BUILT: dict = {}   # closed-loop functions and integrators, shared by gaits of one library
-_THETA: dict = {}
 HUMAN_DEGREE = 3    # Bézier degree of the human posture outputs
 ORBIT_DEGREE = 8    # Bézier degree of the orbit fits of the decentralised controller
 COMPILE_MAX_NQ = 7  # compiled=None compiles the flow for models up to this many coordinates
@@ -99,11 +98,6 @@ class HybridSimulator:
                               not set(model.human_joints).isdisjoint(model.robot_joints)):
             raise ValueError("the decentralised controller needs human inputs on joints of the "
                              "human's own (torso, arms)")
-        human_index = [model.coordinates.index(j) for j in model.human_joints]
-        self.params = []
-        self.alpha_h = []
-        for d_traj in gait.domains:
-            self.params.append(self.gait_parameters(gait, d_traj, human_index))
         if compiled is None:
             # measured: a RABBIT-size flow (n_q <= 7) compiles in ~25 s and then runs ~10x
             # faster; the exoskeleton models take minutes to compile, so they default to the VM
@@ -120,6 +114,7 @@ class HybridSimulator:
             _BUILT[key] = self._build(integrator, h, bool(compiled))
         self.controllers, self.funcs, self.flow, self._outputs = _BUILT[key]
         self._reasons = list(_REASONS)
+        self.params = [self.gait_parameters(gait, i) for i in range(len(gait.domains))]
 
     def _build(self, integrator, step, compiled):
         """Closed-loop Functions and the flow of every domain (``step``: the RK4 step, s)."""
@@ -188,25 +183,21 @@ class HybridSimulator:
             raise ValueError(f"integrator must be 'rk4' or 'rk45', not {integrator!r}")
         return controllers, funcs, flow, [fd.outputs for fd in flow_domains]
 
-    def gait_parameters(self, gait, d_traj, human_index, alpha_h=None) -> np.ndarray:
-        """The flow's parameter vector of one domain: (vec(alpha), beta, v_d, vec(alpha_h)[,
-        vec(orbit)]); ``alpha_h`` (n_h, HUMAN_DEGREE+1) overrides the human posture."""
+    def gait_parameters(self, gait, i: int, alpha_h=None) -> np.ndarray:
+        """The flow's parameter vector of domain ``i`` of ``gait``: (vec(alpha), beta, v_d,
+        (eps, kbar_p), vec(alpha_h)[, vec(orbit)]); ``alpha_h`` (n_h, HUMAN_DEGREE+1) rad
+        overrides the human posture (default: the gait's, zero without human outputs)."""
+        d_traj = gait.domains[i]
+        ctl = self.controllers[i]
         vd = gait.v_d if np.isfinite(gait.v_d) else 0.0
-        outs_theta = None
         q = d_traj.q
         # phase at the gait's nodes (for the human-posture and orbit fits)
-        from gaitopt.hzd.outputs import DomainOutputs, OutputSpec
-        key = (self.model.hash, d_traj.phase_point, d_traj.stance_point, d_traj.name)
-        if key not in _THETA:
-            _THETA[key] = DomainOutputs(self.model, OutputSpec(tuple(d_traj.outputs), False,
-                                                               d_traj.phase_point,
-                                                               d_traj.stance_point),
-                                        d_traj.alpha.shape[1] - 1, d_traj.name).theta
-        outs_theta = _THETA[key]
-        th = np.asarray(outs_theta.map(q.shape[1])(q)).reshape(-1)
+        th = np.asarray(ctl.outs.theta.map(q.shape[1])(q)).reshape(-1)
         s_nodes = (th - d_traj.beta[0]) / (d_traj.beta[1] - d_traj.beta[0])
+        if alpha_h is None and not ctl.human_outputs:
+            alpha_h = np.zeros((self.model.n_h, HUMAN_DEGREE + 1))
         if alpha_h is None:
-            alpha_h = human_bezier(d_traj, human_index, s_nodes, HUMAN_DEGREE)
+            alpha_h = human_bezier(d_traj, ctl.human_index, s_nodes, HUMAN_DEGREE)
         parts = [d_traj.alpha.reshape(-1, order="F"), d_traj.beta, [vd],
                  [self.gains.eps, self.gains.kbar_p],
                  np.asarray(alpha_h, float).reshape(-1, order="F")]

@@ -26,6 +26,31 @@ class _Parser(argparse.ArgumentParser):
 
 
 # ------------------------------------------------------------------------------------- model
+
+_EPS_HELP = ("output gain eps (1/s); default: the output dynamics the gait was designed with "
+             "(the run's gait.output_gain)")
+
+
+def _gain(eps, lib) -> float:
+    """The closed loop's output gain eps (1/s): ``eps`` if given, else the output dynamics the
+    gait was designed with (the run's ``gait.output_gain``, eq. (24) imposed at every node)."""
+    import json
+
+    if eps is None:
+        eps = float(json.loads(lib.config_json).get("gait", {}).get("output_gain", 10.0))
+    if not eps > 0:
+        raise ConfigError.single("--eps", "", "the output gain must be positive", value=eps,
+                                 allowed="a number > 0 (1/s)")
+    return float(eps)
+
+
+def _output(stem, ending: str) -> Path:
+    """``stem`` + ``ending`` (``-o runs/v0.200`` -> ``runs/v0.200.h5``): a stem's own dots are kept,
+    not taken for a suffix, so outputs for different speeds never overwrite each other. A stem
+    that already ends in ``ending`` is used as it is."""
+    stem = Path(stem)
+    return stem if stem.name.endswith(ending) else stem.with_name(stem.name + ending)
+
 def _parse_q(model, text: str | None) -> np.ndarray:
     """``--q`` as n_q comma-separated numbers, or ``name=value`` pairs (others zero); SI units."""
     q = np.zeros(model.n_q)
@@ -212,9 +237,10 @@ def _verify(path, speeds, steps, eps, jacobian="variational") -> int:
     from gaitopt.verify.controller import Gains
     from gaitopt.verify.report import plot_eigenvalues, verify_library
 
-    if not eps > 0:
-        raise ConfigError.single("--eps", "", "the output gain must be positive", value=eps,
-                                 allowed="a number > 0 (1/s)")
+    from gaitopt.library.io import read_library
+
+    eps = _gain(eps, read_library(path))
+    print(f"closed loop with eps = {eps:g} 1/s", file=sys.stderr)
     t0 = time.perf_counter()
 
     def progress(i, n, c):
@@ -250,10 +276,8 @@ def cmd_simulate(args) -> int:
     if args.steps < 1:
         raise ConfigError.single("--steps", "", "must be at least 1", value=args.steps,
                                  allowed="an integer >= 1")
-    if not args.eps > 0:
-        raise ConfigError.single("--eps", "", "the output gain must be positive", value=args.eps,
-                                 allowed="a number > 0 (1/s)")
     lib = read_library(args.file)
+    args.eps = _gain(args.eps, lib)
     model = build_model(parse_model_spec(parse_yaml(lib.model_yaml, args.file), args.file))
     slopes = sorted({round(g.slope, 12) for g in lib.gaits if g.accepted})
     slope = slopes[0] if args.slope is None else args.slope
@@ -273,13 +297,14 @@ def cmd_simulate(args) -> int:
                                  "joints (torso, arms)", value=model.name,
                                  allowed="a human-exoskeleton library such as exo_flatfoot")
     sim = HybridSimulator(model, gait, Gains(eps=args.eps), limits,
-                          decentralized=args.decentralized)
+                          decentralized=args.decentralized, human_controller=args.human,
+                          reanchor=args.reanchor)
     dx = parse_perturbation(model, args.perturb)
     x0 = project_to_contact(model, model.hybrid[0], x_start + dx, x_start)
     res = sim.run(x0, steps=args.steps)
-    stem = args.output or Path("simulations") / f"{Path(args.file).stem}_v{args.speed:.3f}"
-    stem = Path(stem)
-    h5 = write_trajectory(stem.with_suffix(".h5"), model, gait, res,
+    stem = Path(args.output or Path("simulations") / f"{Path(args.file).stem}_v{args.speed:.3f}")
+    stem = stem.with_name(stem.name.removesuffix(".h5"))
+    h5 = write_trajectory(_output(stem, ".h5"), model, gait, res,
                           {"library": str(args.file), "speed_mps": args.speed,
                            "slope_rad": gait.slope, "eps": args.eps,
                            "perturbation": args.perturb or ""})
@@ -287,7 +312,7 @@ def cmd_simulate(args) -> int:
     for p in plot_simulation(model, gait, res, sim, stem):
         print(f"wrote {p}")
     if not args.no_animation:
-        anim_path = args.animation or stem.with_suffix(".gif")
+        anim_path = args.animation or _output(stem, ".gif")
         print(f"wrote {animate(model, gait, res, anim_path)}")
     from gaitopt.verify.trajectory import world_track
 
@@ -322,6 +347,7 @@ def cmd_regulate(args) -> int:
                                  "torso joint 'torso_pitch'", value=model.name,
                                  allowed="a human-exoskeleton library (e.g. exo_flatfoot)")
     mu = json.loads(lib.config_json).get("gait", {}).get("friction_coefficient", 0.7)
+    args.eps = _gain(args.eps, lib)
     glib = GaitLibrary(lib.gaits)
     lo, hi = glib.range
     for v, _ in profile:
@@ -330,12 +356,14 @@ def cmd_regulate(args) -> int:
                                      value=v, allowed=f"{lo:g} to {hi:g} m/s")
     res = regulate(model, glib, profile, gains=Gains(eps=args.eps),
                    limits=Limits(friction_coefficient=float(mu)),
-                   decentralized=args.decentralized, keep_segments=False)
+                   decentralized=args.decentralized, human_controller=args.human,
+                   reanchor=args.reanchor, keep_segments=False)
     stem = Path(args.output or Path("simulations") / f"{Path(args.file).stem}_regulate")
-    h5 = write_regulation(stem.with_suffix(".h5"), res, {"library": str(args.file),
+    stem = stem.with_name(stem.name.removesuffix(".h5"))
+    h5 = write_regulation(_output(stem, ".h5"), res, {"library": str(args.file),
                                                          "profile": args.profile,
                                                          "decentralized": args.decentralized})
-    png = plot_regulation(res, stem.with_name(stem.name + "_speed.png"))
+    png = plot_regulation(res, _output(stem, "_speed.png"))
     print(f"{'step':>4} {'desired':>8} {'gait v':>7} {'y1(x-)':>7} {'achieved':>8} "
           f"{'torso deg':>9} {'COP margin m':>12} {'|Ft|/mu Fn':>10}")
     for i, s in enumerate(res.steps, 1):
@@ -380,15 +408,16 @@ def build_parser() -> argparse.ArgumentParser:
                      "generating it (as 'gaitopt verify')")
     gen.add_argument("--verify-steps", type=int, default=3, help="steps walked before the "
                      "Poincaré analysis (with --verify)")
-    gen.add_argument("--eps", type=float, default=20.0, help="output gain eps (1/s) of the "
-                     "verifying controller (with --verify)")
+    gen.add_argument("--eps", type=float, default=None,
+                     help=_EPS_HELP)
     gen.set_defaults(func=cmd_generate)
 
     ver = sub.add_parser("verify", help="closed-loop Poincaré certificate of a library's gaits")
     ver.add_argument("file", type=Path)
     ver.add_argument("--speeds", help="also verify these interpolated speeds (comma-separated)")
     ver.add_argument("--steps", type=int, default=3, help="steps simulated before the analysis")
-    ver.add_argument("--eps", type=float, default=20.0, help="output gain eps (1/s)")
+    ver.add_argument("--eps", type=float, default=None,
+                     help=_EPS_HELP)
     ver.add_argument("--jacobian", choices=["variational", "fd"], default="variational",
                      help="DP from the variational equations with saltation (default) or "
                      "central finite differences")
@@ -406,13 +435,16 @@ def build_parser() -> argparse.ArgumentParser:
                      "(Sec. VI-D)")
     sim.add_argument("--perturb", help="initial-state increments, e.g. "
                      "q.torso_pitch=0.05,dq.stance_hip=-0.3 (SI units)")
-    sim.add_argument("--eps", type=float, default=20.0, help="output gain eps (1/s)")
+    sim.add_argument("--eps", type=float, default=None,
+                     help=_EPS_HELP)
     sim.add_argument("-o", "--output", type=Path, help="file stem (default: "
                      "simulations/<library>_v<speed>)")
     sim.add_argument("--animation", type=Path, help="animation path (.gif, or .mp4 with ffmpeg)")
     sim.add_argument("--no-animation", action="store_true")
     sim.add_argument("--decentralized", action="store_true", help="the decentralised "
                      "controller of Sec. V (human-exoskeleton models)")
+    sim.add_argument("--reanchor", action="store_true", help="re-anchor the virtual constraints at every step's start (y2 = dy2 = 0 there, beta_0 = theta(q+)): the hybrid invariance correction of Morris & Grizzle (2009)")
+    sim.add_argument("--human", choices=("pd", "io"), default="pd", help="the human's own controller in the decentralised loop: pd (joint-level PD on the posture with the orbit's torques as feedforward; default) or io (input-output linearising with the exoskeleton assumed on the orbit)")
     sim.set_defaults(func=cmd_simulate)
 
     reg = sub.add_parser("regulate", help="a user changing speed through torso lean "
@@ -422,8 +454,10 @@ def build_parser() -> argparse.ArgumentParser:
                      "0.15:5,0.30:10,0.20:10 (m/s:steps)")
     reg.add_argument("--decentralized", action="store_true", help="the decentralised "
                      "controller of Sec. V instead of the centralised one")
-    reg.add_argument("--eps", type=float, default=10.0, help="output gain eps (1/s); at 20 "
-                     "the gait switches push the centre of pressure out of the sole")
+    reg.add_argument("--reanchor", action="store_true", help="re-anchor the virtual constraints at every step's start (y2 = dy2 = 0 there, beta_0 = theta(q+)): the hybrid invariance correction of Morris & Grizzle (2009)")
+    reg.add_argument("--human", choices=("pd", "io"), default="pd", help="the human's own controller in the decentralised loop: pd (joint-level PD on the posture with the orbit's torques as feedforward; default) or io (input-output linearising with the exoskeleton assumed on the orbit)")
+    reg.add_argument("--eps", type=float, default=None,
+                     help=_EPS_HELP)
     reg.add_argument("-o", "--output", type=Path, help="file stem (default: "
                      "simulations/<library>_regulate)")
     reg.set_defaults(func=cmd_regulate)

@@ -93,7 +93,12 @@ class Gait(_Strict):
                              "Appendix III (k)")
     impact_velocity_mps: float = Field(0.01, ge=0, description="swing point descends at least "
                                        "this fast at touchdown (guard transversality)")
-    friction_coefficient: float = Field(0.7, gt=0)
+    friction_coefficient: float = Field(0.7, gt=0, description="mu of the ground: the checks "
+                                        "and the closed loop use it")
+    friction_margin: float = Field(0.0, ge=0, lt=1, description="fraction of mu the optimised "
+                                   "orbit keeps in reserve: |F_t| <= (1 - margin) mu F_n at "
+                                   "every node, so that the closed loop's transients (a "
+                                   "Poincaré map's perturbed steps) stay inside the cone")
     min_normal_force_N: float = Field(1.0, ge=0)
     zmp_margin_m: float = Field(0.02, ge=0)
     output_gain: float = Field(10.0, gt=0, description="epsilon of the output dynamics imposed "

@@ -20,6 +20,9 @@ gait:
   clearance: {point: swing_toe, height_m: 0.03}
   retraction: false
   swing_floor_m: 0.01
+  # 5 deg of headroom inside every joint range: the closed loop's transients (speed changes
+  # through torso lean, gait switches) stay inside the assumed +-30 deg ankle range
+  joint_limit_margin_rad: 0.0873
   friction_coefficient: 0.6
   min_normal_force_N: 50.0
   zmp_margin_m: 0.02

@@ -43,11 +43,13 @@ class GaitProblem:
         if unknown:
             raise ConfigError.single(source, "gait.domains", "unknown domain",
                                      sorted(unknown), ", ".join(d.name for d in hyb))
+        # ground points: the contacts' points and every flat foot's sole (heel and toe)
         ground = []
-        for c in spec.contacts.values():
-            for row in c.constraints:
-                if hasattr(row, "point") and row.point not in ground:
-                    ground.append(row.point)
+        for c in model.contacts.values():
+            for pname in [r.split(".")[0] for r in c.row_names if not r.endswith(".angle")] \
+                    + c.sole_points:
+                if pname not in ground:
+                    ground.append(pname)
         for d in spec.domains:
             if d.guard.point not in ground:
                 ground.append(d.guard.point)
@@ -73,7 +75,7 @@ class GaitProblem:
             except ValueError as exc:
                 raise ConfigError.single(source, key + ".positions", str(exc), positions) \
                     from None
-            held = {row.split(".")[0] for row in d.contact.row_names}
+            held = d.contact.held_points
             free = [p for p in ground if p not in held]
             frac = fractions[d.index] if fractions[d.index] else max(free_share, 0.05) / max(
                 n_free, 1)

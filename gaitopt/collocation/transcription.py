@@ -71,7 +71,7 @@ class GaitNLP:
     """
 
     def __init__(self, problem: GaitProblem, method: str = "hermite_simpson",
-                 dynamics: str = "implicit"):
+                 dynamics: str = "implicit", prune_fixed: bool = True):
         if method not in ("hermite_simpson", "trapezoid"):
             raise ValueError(f"unknown transcription {method!r}")
         if dynamics not in ("implicit", "explicit"):
@@ -85,6 +85,8 @@ class GaitNLP:
         self.p = ca.SX.sym("p", 2)
         self.grids = [Grid(method, d.n_intervals) for d in problem.domains]
         self._build()
+        # prune_fixed=False keeps the identically-zero rows (for benchmarks/bench_prune.py)
+        self.n_pruned = self._prune_fixed() if prune_fixed else 0
 
     # -------------------------------------------------------------------------- variables
     def _bounds(self):
@@ -236,7 +238,7 @@ class GaitNLP:
                 F = ca.vertcat(lam[ix], lam[iy])
                 Fn = ca.dot(nvec, F)
                 Ft = ca.dot(tvec, F)
-                mu = gait.friction_coefficient
+                mu = gait.friction_coefficient * (1.0 - gait.friction_margin)
                 G.add(f"{tag}.normal_force[{k}]", Fn, lb=gait.min_normal_force_N, ub=np.inf)
                 G.add(f"{tag}.friction[{k}]", ca.vertcat(mu * Fn - Ft, mu * Fn + Ft), lb=0.0,
                       ub=np.inf)
@@ -353,6 +355,32 @@ class GaitNLP:
             return back, toe  # the guard ends the domain when the COP reaches the toe
         margin = self.problem.gait.zmp_margin_m
         return back + margin, toe - margin
+
+    def _prune_fixed(self) -> int:
+        """Drop equality rows that the fixed variables (lb = ub, e.g. a rigid human's joints)
+        make identically zero: the defects of a locked joint read 0 = 0. Left in, they are zero
+        rows of the constraint Jacobian, which IPOPT must regularise at every iteration.
+        The fixed values are substituted into every other row. Returns the rows dropped."""
+        lay, old = self.layout, self.constraints
+        lo, hi = lay.lower(), lay.upper()
+        fixed = np.where(lo == hi)[0]
+        if fixed.size == 0:
+            return 0
+        x = lay.vector()
+        xs = ca.vertcat(*[x[int(i)] for i in fixed])
+        vals = ca.DM(lo[fixed])
+        new = Constraints()
+        dropped = 0
+        for name, expr, lb, ub in zip(old.names, old.exprs, old.lb, old.ub):
+            e = ca.substitute(expr, xs, vals)
+            keep = [i for i in range(e.shape[0])
+                    if not (e[i].is_zero() and lb[i] == 0.0 and ub[i] == 0.0)]
+            dropped += e.shape[0] - len(keep)
+            if keep:
+                new.add(name, e[keep], lb[keep], ub[keep])
+        self.constraints = new
+        self.f = ca.substitute(self.f, xs, vals)
+        return dropped
 
     # ----------------------------------------------------------------------------- queries
     def nlp_dict(self) -> dict:

@@ -147,6 +147,26 @@ class ContactMode:
         """Indices of the constraint rows that are point coordinates (not a foot angle)."""
         return [i for i, r in enumerate(self.row_names) if not r.endswith(".angle")]
 
+    @property
+    def sole_points(self) -> list[str]:
+        """Points of a flat foot's sole: the points of its angle link on the line (along the
+        foot frame's x axis) through the constrained point, e.g. heel and toe; [] without an
+        angle constraint."""
+        if self.angle_link is None or self.point is None:
+            return []
+        pts = self.model.spec.links[self.angle_link].points
+        if self.point not in pts:
+            return [self.point]
+        y_ref = pts[self.point].value[1]
+        return [name for name, p in pts.items() if abs(p.value[1] - y_ref) < 1e-9]
+
+    @property
+    def held_points(self) -> set[str]:
+        """Points this contact keeps on the ground: its constrained point and, when it holds
+        the foot's angle, the whole sole."""
+        held = {r.split(".")[0] for r in self.row_names if not r.endswith(".angle")}
+        return held | set(self.sole_points)
+
     def foot_span(self) -> tuple[float, float]:
         """(back, front) extent (m) of a flat foot's sole measured along the foot frame's x axis
         from the constrained point: the range the centre of pressure may take."""

@@ -74,10 +74,11 @@ class GaitChecker:
         self.method = method
         if ground_points is None:
             ground_points = []
-            for c in model.spec.contacts.values():
-                for row in c.constraints:
-                    if hasattr(row, "point") and row.point not in ground_points:
-                        ground_points.append(row.point)
+            for c in model.contacts.values():
+                for p in [r.split(".")[0] for r in c.row_names if not r.endswith(".angle")] \
+                        + c.sole_points:
+                    if p not in ground_points:
+                        ground_points.append(p)
         self.ground_points = ground_points
         self.locked = tuple(locked)
         self.resets = [model.hybrid.reset_with_locked(i, self.locked) if self.locked
@@ -143,7 +144,7 @@ class GaitChecker:
                 lam = np.atleast_2d(np.asarray(lamf(Xs[:n], Xs[n:], Ts)))
                 contact_viol = max(contact_viol, self._contact_violation(c, lam, nvec, tvec,
                                                                          d_traj))
-                held = {r.split(".")[0] for r in c.row_names}
+                held = c.held_points
                 P = np.asarray(self._mapped(m.points_position, ni)(Xs[:n]))
                 for pname in self.ground_points:
                     if pname in held:

@@ -148,17 +148,22 @@ class DomainController:
         self._syms = dict(q=q, dq=dq, s=s_q, ds=ds_q, alpha=alpha, beta=beta, vd=vd,
                           alpha_h=alpha_h, k=kg)
 
-    def decentralised_loop(self, orbit_degree: int = 8) -> ca.Function:
+    def decentralised_loop(self, orbit_degree: int = 12, human: str = "pd") -> ca.Function:
         """(q, dq, alpha, beta, v_d, alpha_h, k, orbit) -> (ddq, lam, u, v) of Sec. V. ``orbit``
-        (n_q, 2 (D+1)) holds Bézier coefficients of the gait's q(s) and dq/ds(s)
-        (:func:`orbit_fit`); the exoskeleton controller sees the human states on the orbit, the
-        human controller the exoskeleton joint states on it; both use the measured phase."""
+        (n_q, 3 (D+1)) holds Bézier coefficients over the phase of the gait's q(s), dq/ds(s)
+        (:func:`orbit_fit`) and, in its first n_h rows, the orbit's human torques v(s) (N m).
+        The exoskeleton controller takes its Lie derivatives at [x_H^O(s); x_E; x_G] and applies
+        its own inputs u. The human applies v from ``human``: "io", the input-output linearising
+        law of eq. (20) at [x_H; x_E^O(s); x_G]; or "pd" (default), a joint-level PD on its
+        posture b(alpha_h, s), v = v^O(s) - M_HH (eps^2 e + 2 eps de/dt) with M_HH the human block
+        of the mass matrix (the alternative the paper reports as giving similar results). Both
+        use the measured phase s and its rate."""
         m = self.model
         n, nu = m.n_q, m.n_u
         S = self._syms
         q, dq, s, ds = S["q"], S["dq"], S["s"], S["ds"]
         D = orbit_degree
-        op = ca.MX.sym("orbit", n, 2 * (D + 1))
+        op = ca.MX.sym("orbit", n, 3 * (D + 1))
         qo, dqo = bezier(op[:, :D + 1], s), bezier(op[:, D + 1:], s) * ds
         hum = np.zeros(n, bool)
         hum[self.human_index] = True
@@ -175,8 +180,22 @@ class DomainController:
         dq_hum_view = dq - Ej @ dq + Ej @ dqo
         args = (S["alpha"], S["beta"], S["vd"], S["alpha_h"], S["k"])
         w_e = self.io(q_exo_view, dq_exo_view, s, ds, *args)
-        w_h = self.io(q_hum_view, dq_hum_view, s, ds, *args)
-        w = ca.vertcat(w_e[:nu], w_h[nu:])
+        if human == "io":
+            v_h = self.io(q_hum_view, dq_hum_view, s, ds, *args)[nu:]
+        elif human == "pd":
+            # joint-level PD on the human posture with the orbit's human torques as feedforward,
+            # the gains scaled by the human block of the mass matrix (the paper's alternative)
+            hi = self.human_index
+            eps = S["k"][0]
+            al = S["alpha_h"]
+            e = q[hi] - bezier(al, s)
+            de = dq[hi] - bezier_ds(al, s) * ds
+            M_hh = self.model.mass_matrix(q_hum_view)[hi, hi]
+            v_o = bezier(op[:len(hi), 2 * (D + 1):], s)
+            v_h = v_o - M_hh @ (eps**2 * e + 2 * eps * de)
+        else:
+            raise ValueError(f"human controller {human!r}: 'io' or 'pd'")
+        w = ca.vertcat(w_e[:nu], v_h)
         ddq, lam = self.dynamics(q, dq, w)
         return ca.Function(f"dcl_{self.domain.name}", [q, dq, *args, op],
                            [ddq, lam, w[:nu], w[nu:]],
@@ -199,9 +218,13 @@ def human_bezier(gait_domain, human_index, s_nodes, degree: int = 3) -> np.ndarr
     return bezier_fit(s_nodes, gait_domain.q[human_index], degree)
 
 
-def orbit_fit(gait_domain, s_nodes: np.ndarray, degree: int = 8) -> tuple[np.ndarray, np.ndarray]:
+def orbit_fit(gait_domain, s_nodes: np.ndarray, degree: int = 12,
+              ds_dt: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares Bézier fits (n_q, degree+1) of the orbit's q(s) and dq/ds(s) over the
-    phase at the gait's nodes (for the decentralised controller's view of the other subsystem)."""
-    ds_dt = np.gradient(s_nodes, gait_domain.t)
+    phase at the gait's nodes (for the decentralised controller's view of the other subsystem).
+    ``ds_dt`` (N,) 1/s: the phase rate at the nodes, (dtheta/dq dq)/(theta- - theta+); without it
+    a finite-difference estimate over the node times (first order at the ends)."""
+    if ds_dt is None:
+        ds_dt = np.gradient(s_nodes, gait_domain.t)
     dq_ds = gait_domain.dq / np.where(np.abs(ds_dt) > 1e-9, ds_dt, 1e-9)
     return bezier_fit(s_nodes, gait_domain.q, degree), bezier_fit(s_nodes, dq_ds, degree)

@@ -174,6 +174,13 @@ class DomainIntegrator:
         xs, ts = [x0[:, None]], [np.zeros(1)]
         phi = np.eye(n) if variational else None
         e_prev = np.asarray(self._events(x0, p)).reshape(-1)
+        # a domain that starts outside its admissible set (an impact that lands with the centre
+        # of pressure off the sole, say) fails at once: a later downward crossing would never
+        # come. The guard (event 0) may start at zero (a foot just lifting off).
+        bad = np.nonzero(~(e_prev[1:] > 0))[0]
+        if bad.size:
+            return DomainRun(np.zeros(1), x0[:, None], int(bad[0]) + 1, 0.0, x0,
+                             np.eye(n) if variational else None)
         x, t = x0, 0.0
         while t < t_max:
             if variational:

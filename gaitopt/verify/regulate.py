@@ -77,7 +77,8 @@ def parse_profile(text: str) -> list[tuple[float, int]]:
 
 
 def regulate(model, library, profile, *, gains=None, reg: RegulationGains = RegulationGains(),
-             limits=None, decentralized: bool = False, torso: str = "torso_pitch",
+             limits=None, decentralized: bool = False, human_controller: str = "pd",
+             reanchor: bool = False, torso: str = "torso_pitch",
              keep_segments: bool = True, compiled: bool | None = None) -> RegulationResult:
     """Walk the speed ``profile`` [(v_H,d m/s, steps)] with library gaits chosen by eqs.
     (17)-(19). ``library`` is a :class:`~gaitopt.library.interpolate.GaitLibrary`."""
@@ -101,6 +102,7 @@ def regulate(model, library, profile, *, gains=None, reg: RegulationGains = Regu
     desired_seq = [vd for vd, k in profile for _ in range(k)]
     for v_hd in desired_seq:
         sim = HybridSimulator(model, gait, gains, limits, decentralized=decentralized,
+                              human_controller=human_controller, reanchor=reanchor,
                               compiled=compiled)
         qT0 = float(x[it])
         for i in range(len(gait.domains)):

@@ -6,8 +6,10 @@ event detection on the domain's guard (crossed downwards). At the guard the mode
 relabel, change of frame) hands the state to the next domain. The run stops with a reason, instead
 of integrating nonsense, when the walker falls or leaves the domain of admissibility: hip below a
 height, normal force below zero, friction cone violated, phase variable outside
-[-margin, 1 + margin], a joint beyond its limits (named), a domain that does not reach its guard
-within a time limit, or a step far shorter than the gait's (a stumble). Everything is
+[-margin, 1 + margin], a joint beyond its limits (named), a flat stance foot's centre of pressure
+off its sole, a point of the striking foot's sole other than the guard point (a toe) below the
+ground, a domain that does not reach its guard within a time limit, or a step far shorter than
+the gait's (a stumble); a domain that starts outside these limits fails at once. Everything is
 deterministic.
 
 Integrators (measured on the rabbit gaits, ``benchmarks/bench_verify.py``): ``"rk4"`` (default) —
@@ -26,8 +28,9 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from gaitopt.numeric import to_numpy
-from gaitopt.verify.controller import DomainController, Gains, human_bezier, orbit_fit
+from gaitopt.numeric import call, to_numpy
+from gaitopt.verify.controller import (DomainController, Gains, bezier_fit, human_bezier,
+                                       orbit_fit)
 from gaitopt.verify.flow import FlowDomain, HybridFlow
 
 
@@ -61,25 +64,35 @@ class Limits:
     min_step_fraction: float = 0.25        # a shorter step than this fraction is a stumble
     joint_limit_tolerance: float = 0.02    # rad beyond a joint limit (gaits may ride on one)
     contact_tolerance: float = 2e-3        # of the body weight, on the normal force and friction
+    sole_tolerance: float = 2e-3           # m: a swing sole point this far below the ground
 
 
 _REASONS = ("", "hip below the minimum height (fall)", "normal force below zero",
             "friction cone violated", "phase variable below its range",
-            "phase variable above its range", "joint limit exceeded")
+            "phase variable above its range", "joint limit exceeded",
+            "the swing foot's sole met the ground away from the guard point (a touchdown the "
+            "model's domain sequence does not include)",
+            "centre of pressure outside the stance sole (the foot would tip)")
 _BUILT: dict = {}   # closed-loop functions and integrators, shared by gaits of one library
 HUMAN_DEGREE = 3    # Bézier degree of the human posture outputs
-ORBIT_DEGREE = 8    # Bézier degree of the orbit fits of the decentralised controller
+ORBIT_DEGREE = 12   # Bézier degree of the orbit fits of the decentralised controller (measured: dq
+#                     error 1e-3 rad/s at degree 8, 1e-5 at 12 on exo_flatfoot)
 COMPILE_MAX_NQ = 7  # compiled=None compiles the flow for models up to this many coordinates
 
 
 class HybridSimulator:
-    """Closed loop of ``model`` walking ``gait`` (a :class:`~gaitopt.library.gait.Gait`)."""
+    """Closed loop of ``model`` walking ``gait`` (a :class:`~gaitopt.library.gait.Gait`).
+
+    ``decentralized``: the controller of Sec. V, with the human's own controller
+    ``human_controller`` ("pd" or "io", see :meth:`DomainController.decentralised_loop`).
+    ``reanchor``: re-anchor the first domain's virtual constraints at every step's start state
+    (:meth:`reanchored`). ``gains.eps`` (1/s) is the output gain of eq. (24)."""
 
     def __init__(self, model, gait, gains: Gains = Gains(), limits: Limits = Limits(),
                  hip_point: str | None = None, integrator: str = "rk4",
                  step: float | None = None, compiled: bool | None = None,
-                 decentralized: bool = False,
-                 rtol: float = 1e-10, atol: float = 1e-11):
+                 decentralized: bool = False, human_controller: str = "pd",
+                 reanchor: bool = False, rtol: float = 1e-10, atol: float = 1e-11):
         self.model = model
         self.gait = gait
         self.gains = gains
@@ -94,6 +107,8 @@ class HybridSimulator:
             P[1, self._hip_index] - P[1].min())
         self.integrator = integrator
         self.decentralized = decentralized
+        self.human_controller = human_controller
+        self.reanchor = reanchor
         if decentralized and (model.n_h == 0 or
                               not set(model.human_joints).isdisjoint(model.robot_joints)):
             raise ValueError("the decentralised controller needs human inputs on joints of the "
@@ -107,7 +122,7 @@ class HybridSimulator:
         # and kbar_p; only the saturation and the step size (which follows eps) are structural
         h = step if step is not None else min(1e-3, 0.05 / max(gains.eps, 1.0))
         key = (model.hash, float(gait.slope), gains.u_max, limits, hip_point, integrator, h,
-               bool(compiled), bool(decentralized),
+               bool(compiled), bool(decentralized), human_controller,
                tuple((tuple(d.outputs), d.alpha.shape, d.velocity_output, d.phase_point,
                       d.stance_point) for d in gait.domains))
         if key not in _BUILT:
@@ -115,6 +130,7 @@ class HybridSimulator:
         self.controllers, self.funcs, self.flow, self._outputs = _BUILT[key]
         self._reasons = list(_REASONS)
         self.params = [self.gait_parameters(gait, i) for i in range(len(gait.domains))]
+        self._dh0 = None
 
     def _build(self, integrator, step, compiled):
         """Closed-loop Functions and the flow of every domain (``step``: the RK4 step, s)."""
@@ -133,7 +149,7 @@ class HybridSimulator:
             q, dq = x[:n], x[n:]
             na = d_traj.alpha.size
             nah = model.n_h * (ctl.human_degree + 1)
-            n_orbit = n * 2 * (ORBIT_DEGREE + 1) if self.decentralized else 0
+            n_orbit = n * 3 * (ORBIT_DEGREE + 1) if self.decentralized else 0
             # (vec(alpha), beta, v_d, vec(alpha_h), vec(orbit)): the gait's parameters
             par = ca.MX.sym("p", na + 5 + nah + n_orbit)
             alpha = ca.reshape(par[:na], *d_traj.alpha.shape)
@@ -143,10 +159,9 @@ class HybridSimulator:
             alpha_h = ca.reshape(par[o:o + nah], model.n_h, ctl.human_degree + 1)
             n_p.append(par.numel())
             if self.decentralized:
-                orbit = ca.reshape(par[o + nah:], n, 2 * (ORBIT_DEGREE + 1))
-                ddq, lam, u, v = ctl.decentralised_loop(ORBIT_DEGREE)(q, dq, alpha, beta,
-                                                                      vd_sym, alpha_h, kg,
-                                                                      orbit)
+                orbit = ca.reshape(par[o + nah:], n, 3 * (ORBIT_DEGREE + 1))
+                loop = ctl.decentralised_loop(ORBIT_DEGREE, self.human_controller)
+                ddq, lam, u, v = loop(q, dq, alpha, beta, vd_sym, alpha_h, kg, orbit)
             else:
                 ddq, lam, u, v = ctl.closed_loop(q, dq, alpha, beta, vd_sym, alpha_h, kg)
             c = d.contact
@@ -160,6 +175,23 @@ class HybridSimulator:
             tol = limits.joint_limit_tolerance
             margins = ca.vertcat(q[nb:] - ca.DM(lim[:, 0]) + tol, ca.DM(lim[:, 1]) + tol - q[nb:])
             ftol = limits.contact_tolerance * model.spec.total_mass * model.gravity
+            # the striking foot's other sole points (e.g. its toe when the heel is the guard)
+            sole = []
+            if d.reset.impact is not None and d.guard.kind == "point_height":
+                sole = [p for p in model.contacts[d.reset.impact].sole_points
+                        if p != d.guard.point and p not in c.held_points]
+            P_all = model.points_position(q)
+            if c.angle_link is not None:
+                # the centre of pressure inside the sole: back Fn <= Mz <= front Fn
+                back, front = c.foot_span()
+                Mz = lam[c.row_names.index(f"{c.angle_link}.angle")]
+                mtol = ftol * 0.01               # the force tolerance over 1 cm
+                cop = ca.fmin(Mz - back * Fn, front * Fn - Mz) + mtol
+            else:
+                cop = ca.DM(1.0)
+            sole_h = (ca.mmin(ca.vertcat(*[ca.dot(nvec, P_all[:, model.point_names.index(p)])
+                                           for p in sole])) + limits.sole_tolerance
+                      if sole else ca.DM(1.0))
             events = ca.vertcat(
                 d.guard.of_force(q, lam),                                   # 0: guard
                 ca.dot(nvec, hip) - self.min_hip,                           # 1: hip height
@@ -167,7 +199,9 @@ class HybridSimulator:
                 limits.friction_coefficient * Fn - ca.fabs(Ft) + ftol,      # 3: friction
                 s + limits.phase_margin,                                    # 4: phase low
                 1 + limits.phase_margin - s,                                # 5: phase high
-                ca.mmin(margins))                                           # 6: joint limits
+                ca.mmin(margins),                                           # 6: joint limits
+                sole_h,                                                     # 7: sole
+                cop)                                                        # 8: COP
             funcs.append(ca.Function(f"sim_{d.name}", [x, par], [ca.vertcat(dq, ddq),
                                                                   events, u, lam, v]))
             qp, dqp = d.reset.function(q, dq)
@@ -202,8 +236,13 @@ class HybridSimulator:
                  [self.gains.eps, self.gains.kbar_p],
                  np.asarray(alpha_h, float).reshape(-1, order="F")]
         if self.decentralized:
-            cq, cdq = orbit_fit(d_traj, s_nodes, ORBIT_DEGREE)
-            parts.append(np.hstack([cq, cdq]).reshape(-1, order="F"))
+            dth = np.asarray(ctl.outs.dtheta.map(q.shape[1])(q, d_traj.dq)).reshape(-1)
+            ds_nodes = dth / (d_traj.beta[1] - d_traj.beta[0])
+            cq, cdq = orbit_fit(d_traj, s_nodes, ORBIT_DEGREE, ds_nodes)
+            cv = np.zeros_like(cq)
+            if self.model.n_h and d_traj.v is not None and d_traj.v.size:
+                cv[:self.model.n_h] = bezier_fit(s_nodes, d_traj.v, ORBIT_DEGREE)
+            parts.append(np.hstack([cq, cdq, cv]).reshape(-1, order="F"))
         return np.concatenate(parts)
 
     def _t_max(self, i: int) -> float:
@@ -211,7 +250,7 @@ class HybridSimulator:
 
     def _domain(self, i: int, x0: np.ndarray, t0: float, result: SimulationResult):
         f = self.funcs[i]
-        p = self.params[i]
+        p = self.reanchored(x0)[0] if self.reanchor and i == 0 else self.params[i]
         cache: dict = {}
 
         def ev(x):
@@ -224,6 +263,10 @@ class HybridSimulator:
         def rhs(_t, x):
             return ev(x)[0]
 
+        e0 = np.atleast_1d(ev(np.asarray(x0, float))[1])
+        bad = [k for k in range(1, len(self._reasons)) if not e0[k] > 0]
+        if bad:   # the domain starts outside its admissible set (as in the RK4 flow)
+            return None, t0, self._reasons[bad[0]]
         events = []
         for k in range(len(self._reasons)):
             def e(_t, x, k=k):
@@ -263,7 +306,8 @@ class HybridSimulator:
         t_max = [self._t_max(i) for i in range(n_dom)]
         for _ in range(steps):
             t_step = t
-            run = self.flow.step(x, self.params, t_max)
+            params = self.reanchored(x) if self.reanchor else self.params
+            run = self.flow.step(x, params, t_max)
             for i, r in enumerate(run.domains):
                 res.segments.append(self._segment(i, t + r.t, r.x, record))
                 t = t + r.t_event
@@ -285,6 +329,40 @@ class HybridSimulator:
             x = x_new
             res.completed_steps += 1
         return res
+
+    def reanchored(self, x: np.ndarray) -> list[np.ndarray]:
+        """The flow parameters with the first domain's virtual constraints re-anchored at the
+        step's actual start state ``x`` (2 n_q,): beta_0 = theta(q+), and the first two Bézier
+        coefficients set so that y2 = 0 and dy2/dt = 0 there (alpha_0 = h0(q+), alpha_1 =
+        alpha_0 + (dh0/dq dq+) / (M ds/dt)); the rest of the gait's shape is kept. On the
+        periodic orbit this changes nothing (PHZD); off it (an early touchdown, a gait switch)
+        the step starts on the zero dynamics instead of with an output error (the hybrid
+        invariance correction of Morris & Grizzle, IEEE TAC 2009)."""
+        d_traj, ctl = self.gait.domains[0], self.controllers[0]
+        n = self.model.n_q
+        q, dq = x[:n], x[n:]
+        p = self.params[0].copy()
+        n_y, M1 = d_traj.alpha.shape
+        na = n_y * M1
+        alpha = p[:na].reshape(n_y, M1, order="F").copy()
+        b0, b1 = p[na], p[na + 1]
+        theta = float(call(ctl.outs.theta, q))
+        span = b1 - theta
+        if not span > 0.5 * (b1 - b0):
+            return self.params            # too far from the gait's start: left as designed
+        ds = float(call(ctl.outs.dtheta, q, dq)) / span
+        if not ds > 0:
+            return self.params
+        if self._dh0 is None:
+            qs = ca.SX.sym("q", n)
+            self._dh0 = ca.Function("dh0", [qs], [ca.jacobian(ctl.outs.h0(qs), qs)])
+        h0 = np.atleast_1d(call(ctl.outs.h0, q)).astype(float)
+        dh0 = np.atleast_2d(call(self._dh0, q)) @ dq
+        alpha[:, 0] = h0
+        alpha[:, 1] = h0 + dh0 / ((M1 - 1) * ds)
+        p[:na] = alpha.reshape(-1, order="F")
+        p[na] = theta
+        return [p] + list(self.params[1:])
 
     def _end_step(self, res, x_end, x_new, T) -> bool:
         """Record a step's end; True (and the run marked as fallen) if it was a stumble."""

@@ -308,15 +308,20 @@ def _save(fig, stem: Path, what: str) -> Path:
 
 
 def on_ramp(model_data: dict, gait, slope: float, source=None):
-    """The model on a ground of ``slope`` rad (positive uphill), the gait with its foot-angle
+    """The model on a ground of ``slope`` rad (positive uphill) and the gait with its foot-angle
     outputs turned by the slope (the exoskeleton senses the slope and keeps the swing foot
-    parallel to the ground, Sec. VI-D of the HZD exoskeleton paper) and the gait's start state
-    with the stance foot flat on the ramp (its ankle turned, the rest of the posture kept).
-    Returns (model, gait, x0). The gait's other outputs are unchanged (designed for flat
-    ground)."""
+    parallel to the ground, Sec. VI-D of the HZD exoskeleton paper); the other outputs are
+    unchanged (designed for flat ground). Returns (model, gait, x0): x0 (2 n_q,) is the start
+    state on the turned gait's zero dynamics: the stance contact held on the ramp at the origin,
+    y2 = 0, the human joints at the gait's posture and the phase s = 0 (n_q equations for n_q
+    coordinates, Newton from the flat start state), then dy2/dt = 0, the contact's velocity zero
+    and the gait's start phase rate (linear in dq)."""
     import copy
 
+    import casadi as ca
+
     from gaitopt.model import build_model, parse_model_spec
+    from gaitopt.verify.controller import DomainController
 
     data = copy.deepcopy(model_data)
     data["ground_slope"] = {"value": float(slope), "unit": "rad",
@@ -330,25 +335,38 @@ def on_ramp(model_data: dict, gait, slope: float, source=None):
             if name.endswith(".angle") and name[:-6] in feet:
                 d.alpha[j] = d.alpha[j] + slope
     n = model.n_q
-    x = np.array(g.x_plus, float)
-    c = model.hybrid[0].contact
-    if c.angle_link is not None:
-        link = c.angle_link
-        li = model.link_names.index(link)
-        joint = model.spec.links[link].joint.name
-        k = model.coordinates.index(joint)
-        for _ in range(30):
-            ang = float(np.asarray(call(model.link_frames, x[:n])).reshape(3, -1)[2, li])
-            r = ang - slope
-            if abs(r) < 1e-13:
-                break
-            e = np.zeros(n)
-            e[k] = 1e-7
-            d_ang = (float(np.asarray(call(model.link_frames, x[:n] + e)).reshape(3, -1)[2, li])
-                     - ang) / 1e-7
-            x[k] -= r / d_ang
-    a_ref = np.atleast_1d(call(c.constraint, x[:n]))
+    d0, dom = g.domains[0], model.hybrid[0]
+    c = dom.contact
+    ctl = DomainController(model, dom, d0.outputs, d0.alpha.shape[1] - 1, d0.velocity_output,
+                           d0.phase_point, d0.stance_point)
+    outs = ctl.outs
+    hum = [model.coordinates.index(j) for j in model.human_joints] if ctl.human_outputs else []
+    x_flat = np.array(gait.x_plus, float)
+    # the contact's targets on the ramp: the stance point at the origin, a foot angle = slope
+    a_ref = np.atleast_1d(call(c.constraint, x_flat[:n])).astype(float)
     for i, row in enumerate(c.row_names):
-        if not row.endswith(".angle"):
-            a_ref[i] = 0.0          # the stance point at the origin, on the ground line
-    return model, g, c.project(x, a_ref, c.position_rows)
+        a_ref[i] = slope if row.endswith(".angle") else 0.0
+    q = ca.SX.sym("q", n)
+    dq = ca.SX.sym("dq", n)
+    pos = ca.vertcat(outs.y2(q, d0.alpha, d0.beta), *[q[i] - x_flat[i] for i in hum],
+                     c.constraint(q) - a_ref, outs.theta(q) - d0.beta[0])
+    vel = ca.vertcat(outs.dy2(q, dq, d0.alpha, d0.beta), *[dq[i] - x_flat[n + i] for i in hum],
+                     c.A(q) @ dq, outs.dtheta(q, dq) - float(call(outs.dtheta, x_flat[:n],
+                                                                  x_flat[n:])))
+    if pos.shape[0] != n:
+        raise ValueError(f"{model.name}: {pos.shape[0]} start conditions for {n} coordinates; "
+                         "the ramp start needs one output per actuated input")
+    F = ca.Function("F", [q], [pos, ca.jacobian(pos, q)])
+    qk = x_flat[:n].copy()
+    for _ in range(50):
+        r, J = (np.asarray(v, float) for v in F(qk))
+        r = r.reshape(-1)
+        if np.max(np.abs(r)) < 1e-12:
+            break
+        qk -= np.linalg.solve(J, r)
+    else:
+        raise RuntimeError(f"the ramp start state did not converge (residual {np.max(np.abs(r)):.1e})")
+    V = ca.Function("V", [q, dq], [ca.jacobian(vel, dq), ca.substitute(vel, dq, ca.DM.zeros(n))])
+    Jv, v0 = (np.asarray(v, float) for v in V(qk, np.zeros(n)))
+    dqk = np.linalg.solve(Jv, -v0.reshape(-1))
+    return model, g, np.concatenate([qk, dqk])

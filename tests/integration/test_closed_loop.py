@@ -173,20 +173,45 @@ def test_generate_verify_and_simulate_cli(tmp_path, capsys):
     assert rc == 0, capsys.readouterr()
     ver = read_library(out).verification
     assert ver["0"]["stable"] and ver["jacobian"] == "variational"
-    stem = tmp_path / "sim"
+    # the closed loop's gain defaults to the output dynamics the gait was designed with
+    assert float(ver["eps"]) == 10.0
+    # a stem's own dots are kept (a speed in the name), not taken for a suffix
+    stem = tmp_path / "sim_v0.500"
     rc = main(["simulate", str(out), "--speed", "0.5", "--steps", "2", "--perturb",
                "q.torso_pitch=0.03,dq.stance_hip=-0.2", "-o", str(stem)])
     text = capsys.readouterr().out
     assert rc == 0, text
-    with h5py.File(stem.with_suffix(".h5")) as f:
+    with h5py.File(tmp_path / "sim_v0.500.h5") as f:
         assert f.attrs["format"] == "gaitopt-trajectory" and f.attrs["complete"]
         assert f.attrs["completed_steps"] == 2 and len(f["steps/hip_speed"]) == 2
         assert f["segments/0/q"].shape[0] == 7
     for what in ("phase", "outputs", "speed", "torques", "contact"):
-        assert (tmp_path / f"sim_{what}.png").exists()
-    assert stem.with_suffix(".gif").stat().st_size > 0
+        assert (tmp_path / f"sim_v0.500_{what}.png").exists()
+    assert (tmp_path / "sim_v0.500.gif").stat().st_size > 0
     # bad perturbation: exit 2 naming the key and what is allowed
     rc = main(["simulate", str(out), "--speed", "0.5", "--perturb", "q.elbow=1", "-o",
                str(stem), "--no-animation"])
     err = capsys.readouterr().err
     assert rc == 2 and "q.elbow" in err and "q.torso_pitch" in err
+
+
+def test_re_anchoring_changes_nothing_on_the_orbit(model, gait):
+    """PHZD: at the gait's own start state the re-anchored parameters are the gait's."""
+    ra = HybridSimulator(model, gait, reanchor=True)
+    sim = ra
+    p = ra.reanchored(np.asarray(gait.x_plus, float))
+    np.testing.assert_allclose(p[0], ra.params[0], atol=2e-6)
+    # off the orbit the step starts on the zero dynamics: y2 = dy2 = 0
+    from gaitopt.numeric import call
+
+    x = np.array(gait.x_plus, float)
+    x[sim.model.n_q + sim.model.coordinates.index("stance_knee")] += 0.3
+    p = ra.reanchored(x)[0]
+    d = gait.domains[0]
+    na = d.alpha.size
+    alpha = p[:na].reshape(d.alpha.shape, order="F")
+    beta = p[na:na + 2]
+    ctl = ra.controllers[0]
+    n = sim.model.n_q
+    assert np.max(np.abs(np.atleast_1d(call(ctl.outs.y2, x[:n], alpha, beta)))) < 1e-12
+    assert np.max(np.abs(np.atleast_1d(call(ctl.outs.dy2, x[:n], x[n:], alpha, beta)))) < 1e-9

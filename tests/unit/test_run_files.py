@@ -50,7 +50,8 @@ def test_joint_limit_margin_and_swing_floor_tighten_the_nlp():
     path = ROOT / "tests" / "data" / "rabbit_small.yaml"
     base = load_run_config(path)
     tight = load_run_config(path, overrides=["gait.joint_limit_margin_rad=0.05",
-                                             "gait.swing_floor_m=0.02"])
+                                             "gait.swing_floor_m=0.02",
+                                             "gait.friction_margin=0.25"])
     model = load_model(base.model_path(path))
     a = GaitNLP(GaitProblem(model, base, path), "hermite_simpson")
     b = GaitNLP(GaitProblem(model, tight, path), "hermite_simpson")
@@ -60,3 +61,49 @@ def test_joint_limit_margin_and_swing_floor_tighten_the_nlp():
     np.testing.assert_allclose(qb.ub[nb:], qa.ub[nb:] - 0.05)
     la, lb_ = a.constraints.lower(), b.constraints.lower()
     assert np.sum(lb_ == 0.02) > 0 and np.sum(la == 0.02) == 0
+    # the friction cone of the orbit is (1 - margin) mu: compare the rows at a common point
+    import casadi as ca
+
+    x = np.random.default_rng(0).normal(size=a.n_x)
+    rows = []
+    for nlp in (a, b):
+        C = nlp.constraints
+        k = C.names.index("d0.friction[0]")
+        fn = ca.Function("g", [nlp.layout.vector(), nlp.p], [C.exprs[k]])
+        ni = C.names.index("d0.normal_force[0]")
+        fnn = ca.Function("n", [nlp.layout.vector(), nlp.p], [C.exprs[ni]])
+        rows.append((np.asarray(fn(x, [0.5, 0.0])).ravel(), float(fnn(x, [0.5, 0.0]))))
+    (fa, Fn), (fb, _) = rows
+    mu = base.gait.friction_coefficient
+    # rows are mu Fn -/+ Ft: their sum is 2 mu Fn
+    assert fa.sum() == pytest.approx(2 * mu * Fn)
+    assert fb.sum() == pytest.approx(2 * 0.75 * mu * Fn)
+
+
+def test_rigid_human_leaves_no_zero_rows_in_the_constraint_jacobian():
+    """exo_flatfoot holds the human joints at zero by bounds: their defects read 0 = 0 and are
+    dropped, so every equality row depends on a free variable and the equality Jacobian over the
+    free variables has full row rank at the seed (timings: benchmarks/bench_prune.py)."""
+    import casadi as ca
+    import numpy as np
+
+    from gaitopt.collocation.seed import seed_guess
+
+    path = ROOT / "configs" / "runs" / "exo_flatfoot.yaml"
+    cfg = load_run_config(path)
+    model = load_model(cfg.model_path(path))
+    nlp = GaitNLP(GaitProblem(model, cfg, path), "hermite_simpson")
+    assert nlp.n_pruned == 2 * 2 * 3 * cfg.transcription.n_intervals + 6
+    d = nlp.nlp_dict()
+    lo, hi = nlp.layout.lower(), nlp.layout.upper()
+    free = np.where(lo < hi)[0]
+    eq = np.where(nlp.constraints.lower() == nlp.constraints.upper())[0]
+    J = ca.Function("J", [d["x"], d["p"]], [ca.jacobian(d["g"], d["x"])])
+    Jv = np.asarray(J(seed_guess(nlp, 0.2, 0.0), [0.2, 0.0]).full())[eq][:, free]
+    assert np.all(np.abs(Jv).sum(axis=1) > 0)
+    assert np.linalg.matrix_rank(Jv) == len(eq)
+    # rabbit has no fixed variables: nothing is dropped
+    rpath = ROOT / "configs" / "runs" / "rabbit.yaml"
+    rcfg = load_run_config(rpath)
+    r = GaitNLP(GaitProblem(load_model(rcfg.model_path(rpath)), rcfg, rpath), "hermite_simpson")
+    assert r.n_pruned == 0

@@ -369,6 +369,12 @@ class HybridSimulator:
         res.x_minus.append(x_end)
         res.x_plus.append(x_new)
         res.step_times.append(T)
+        if T < 0.02 * self.gait.step_duration:
+            res.fell = True
+            res.reason = (f"the swing foot met its guard {T * 1e3:.1f} ms into the step: it did "
+                          "not leave the ground (a double support the model's domain sequence "
+                          "does not include)")
+            return True
         if T < self.limits.min_step_fraction * self.gait.step_duration:
             res.fell = True
             res.reason = (f"the step ended after {T:.3f} s, less than "

@@ -117,7 +117,10 @@ def plot_eigenvalues(certs: list[Certificate], path) -> Path:
     ax.set_xlabel("Re")
     ax.set_ylabel("Im")
     ax.set_title("Poincaré eigenvalues and the unit circle")
-    ax.legend(fontsize=7, loc="lower left", ncol=2)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="lower left", ncol=2)
+    else:
+        ax.text(0.0, 0.0, "no certified gait", ha="center", va="center", color="0.4")
     path = Path(path)
     style.save(fig, path)
     return path

@@ -27,6 +27,12 @@ class _Parser(argparse.ArgumentParser):
 
 # ------------------------------------------------------------------------------------- model
 
+_REANCHOR_HELP = ("re-anchor the virtual constraints at every step's start (y2 = dy2 = 0 there, "
+                  "beta_0 = theta(q+)): the hybrid invariance correction of Morris & Grizzle "
+                  "(2009)")
+_HUMAN_HELP = ("the human's own controller in the decentralised loop: pd (joint-level PD on the "
+               "posture with the orbit's torques as feedforward; default) or io (input-output "
+               "linearising with the exoskeleton assumed on the orbit)")
 _EPS_HELP = ("output gain eps (1/s); default: the output dynamics the gait was designed with "
              "(the run's gait.output_gain)")
 
@@ -45,9 +51,9 @@ def _gain(eps, lib) -> float:
 
 
 def _output(stem, ending: str) -> Path:
-    """``stem`` + ``ending`` (``-o runs/v0.200`` -> ``runs/v0.200.h5``): a stem's own dots are kept,
-    not taken for a suffix, so outputs for different speeds never overwrite each other. A stem
-    that already ends in ``ending`` is used as it is."""
+    """``stem`` + ``ending`` (``-o runs/v0.200`` -> ``runs/v0.200.h5``): a stem's own dots are
+    kept, not taken for a suffix, so outputs for different speeds never overwrite each other.
+    A stem that already ends in ``ending`` is used as it is."""
     stem = Path(stem)
     return stem if stem.name.endswith(ending) else stem.with_name(stem.name + ending)
 
@@ -443,8 +449,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--no-animation", action="store_true")
     sim.add_argument("--decentralized", action="store_true", help="the decentralised "
                      "controller of Sec. V (human-exoskeleton models)")
-    sim.add_argument("--reanchor", action="store_true", help="re-anchor the virtual constraints at every step's start (y2 = dy2 = 0 there, beta_0 = theta(q+)): the hybrid invariance correction of Morris & Grizzle (2009)")
-    sim.add_argument("--human", choices=("pd", "io"), default="pd", help="the human's own controller in the decentralised loop: pd (joint-level PD on the posture with the orbit's torques as feedforward; default) or io (input-output linearising with the exoskeleton assumed on the orbit)")
+    sim.add_argument("--reanchor", action="store_true", help=_REANCHOR_HELP)
+    sim.add_argument("--human", choices=("pd", "io"), default="pd", help=_HUMAN_HELP)
     sim.set_defaults(func=cmd_simulate)
 
     reg = sub.add_parser("regulate", help="a user changing speed through torso lean "
@@ -454,8 +460,8 @@ def build_parser() -> argparse.ArgumentParser:
                      "0.15:5,0.30:10,0.20:10 (m/s:steps)")
     reg.add_argument("--decentralized", action="store_true", help="the decentralised "
                      "controller of Sec. V instead of the centralised one")
-    reg.add_argument("--reanchor", action="store_true", help="re-anchor the virtual constraints at every step's start (y2 = dy2 = 0 there, beta_0 = theta(q+)): the hybrid invariance correction of Morris & Grizzle (2009)")
-    reg.add_argument("--human", choices=("pd", "io"), default="pd", help="the human's own controller in the decentralised loop: pd (joint-level PD on the posture with the orbit's torques as feedforward; default) or io (input-output linearising with the exoskeleton assumed on the orbit)")
+    reg.add_argument("--reanchor", action="store_true", help=_REANCHOR_HELP)
+    reg.add_argument("--human", choices=("pd", "io"), default="pd", help=_HUMAN_HELP)
     reg.add_argument("--eps", type=float, default=None,
                      help=_EPS_HELP)
     reg.add_argument("-o", "--output", type=Path, help="file stem (default: "

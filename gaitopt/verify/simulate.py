@@ -75,8 +75,8 @@ _REASONS = ("", "hip below the minimum height (fall)", "normal force below zero"
             "centre of pressure outside the stance sole (the foot would tip)")
 _BUILT: dict = {}   # closed-loop functions and integrators, shared by gaits of one library
 HUMAN_DEGREE = 3    # Bézier degree of the human posture outputs
-ORBIT_DEGREE = 12   # Bézier degree of the orbit fits of the decentralised controller (measured: dq
-#                     error 1e-3 rad/s at degree 8, 1e-5 at 12 on exo_flatfoot)
+ORBIT_DEGREE = 12   # Bézier degree of the decentralised controller's orbit fits (measured on
+#                     exo_flatfoot: dq error 1e-3 rad/s at degree 8, 1e-5 at 12)
 COMPILE_MAX_NQ = 7  # compiled=None compiles the flow for models up to this many coordinates
 
 
@@ -122,7 +122,7 @@ class HybridSimulator:
         # and kbar_p; only the saturation and the step size (which follows eps) are structural
         h = step if step is not None else min(1e-3, 0.05 / max(gains.eps, 1.0))
         key = (model.hash, float(gait.slope), gains.u_max, limits, hip_point, integrator, h,
-               bool(compiled), bool(decentralized), human_controller,
+               bool(compiled), bool(decentralized), human_controller if decentralized else None,
                tuple((tuple(d.outputs), d.alpha.shape, d.velocity_output, d.phase_point,
                       d.stance_point) for d in gait.domains))
         if key not in _BUILT:

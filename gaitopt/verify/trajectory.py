@@ -365,7 +365,8 @@ def on_ramp(model_data: dict, gait, slope: float, source=None):
             break
         qk -= np.linalg.solve(J, r)
     else:
-        raise RuntimeError(f"the ramp start state did not converge (residual {np.max(np.abs(r)):.1e})")
+        raise RuntimeError("the ramp start state did not converge "
+                           f"(residual {np.max(np.abs(r)):.1e})")
     V = ca.Function("V", [q, dq], [ca.jacobian(vel, dq), ca.substitute(vel, dq, ca.DM.zeros(n))])
     Jv, v0 = (np.asarray(v, float) for v in V(qk, np.zeros(n)))
     dqk = np.linalg.solve(Jv, -v0.reshape(-1))

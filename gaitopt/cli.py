@@ -50,6 +50,13 @@ def _gain(eps, lib) -> float:
     return float(eps)
 
 
+def _stem(output, default: str) -> Path:
+    """The file stem of a run's outputs: ``-o`` (a trailing ``.h5`` dropped) or
+    ``simulations/<default>``."""
+    stem = Path(output or Path("simulations") / default)
+    return stem.with_name(stem.name.removesuffix(".h5"))
+
+
 def _output(stem, ending: str) -> Path:
     """``stem`` + ``ending`` (``-o runs/v0.200`` -> ``runs/v0.200.h5``): a stem's own dots are
     kept, not taken for a suffix, so outputs for different speeds never overwrite each other.
@@ -308,8 +315,7 @@ def cmd_simulate(args) -> int:
     dx = parse_perturbation(model, args.perturb)
     x0 = project_to_contact(model, model.hybrid[0], x_start + dx, x_start)
     res = sim.run(x0, steps=args.steps)
-    stem = Path(args.output or Path("simulations") / f"{Path(args.file).stem}_v{args.speed:.3f}")
-    stem = stem.with_name(stem.name.removesuffix(".h5"))
+    stem = _stem(args.output, f"{Path(args.file).stem}_v{args.speed:.3f}")
     h5 = write_trajectory(_output(stem, ".h5"), model, gait, res,
                           {"library": str(args.file), "speed_mps": args.speed,
                            "slope_rad": gait.slope, "eps": args.eps,
@@ -364,8 +370,7 @@ def cmd_regulate(args) -> int:
                    limits=Limits(friction_coefficient=float(mu)),
                    decentralized=args.decentralized, human_controller=args.human,
                    reanchor=args.reanchor, keep_segments=False)
-    stem = Path(args.output or Path("simulations") / f"{Path(args.file).stem}_regulate")
-    stem = stem.with_name(stem.name.removesuffix(".h5"))
+    stem = _stem(args.output, f"{Path(args.file).stem}_regulate")
     h5 = write_regulation(_output(stem, ".h5"), res, {"library": str(args.file),
                                                          "profile": args.profile,
                                                          "decentralized": args.decentralized})

@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from gaitopt.errors import ConfigError
+from gaitopt.model.contact import ground_points
 from gaitopt.hzd.outputs import DomainOutputs, OutputSpec
 from gaitopt.runconfig import Outputs, Range, RunConfig
 
@@ -44,12 +45,7 @@ class GaitProblem:
             raise ConfigError.single(source, "gait.domains", "unknown domain",
                                      sorted(unknown), ", ".join(d.name for d in hyb))
         # ground points: the contacts' points and every flat foot's sole (heel and toe)
-        ground = []
-        for c in model.contacts.values():
-            for pname in [r.split(".")[0] for r in c.row_names if not r.endswith(".angle")] \
-                    + c.sole_points:
-                if pname not in ground:
-                    ground.append(pname)
+        ground = ground_points(model)
         for d in spec.domains:
             if d.guard.point not in ground:
                 ground.append(d.guard.point)
@@ -75,8 +71,7 @@ class GaitProblem:
             except ValueError as exc:
                 raise ConfigError.single(source, key + ".positions", str(exc), positions) \
                     from None
-            held = d.contact.held_points
-            free = [p for p in ground if p not in held]
+            free = [p for p in ground if p not in d.contact.ground_points]
             frac = fractions[d.index] if fractions[d.index] else max(free_share, 0.05) / max(
                 n_free, 1)
             self.domains.append(DomainPlan(

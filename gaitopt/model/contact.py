@@ -161,11 +161,12 @@ class ContactMode:
         return [name for name, p in pts.items() if abs(p.value[1] - y_ref) < 1e-9]
 
     @property
-    def held_points(self) -> set[str]:
-        """Points this contact keeps on the ground: its constrained point and, when it holds
-        the foot's angle, the whole sole."""
-        held = {r.split(".")[0] for r in self.row_names if not r.endswith(".angle")}
-        return held | set(self.sole_points)
+    def ground_points(self) -> list[str]:
+        """Points this contact keeps on the ground: its constrained point and, when it holds a
+        flat foot's angle, the rest of the sole (heel and toe)."""
+        pts = [r.split(".")[0] for r in self.row_names if not r.endswith(".angle")]
+        return list(dict.fromkeys(pts + self.sole_points))
+
 
     def foot_span(self) -> tuple[float, float]:
         """(back, front) extent (m) of a flat foot's sole measured along the foot frame's x axis
@@ -179,3 +180,9 @@ class ContactMode:
 
     def __repr__(self) -> str:
         return f"ContactMode({self.name!r}, kind={self.kind!r}, rows={self.row_names})"
+
+
+def ground_points(model) -> list[str]:
+    """Every point of ``model`` that any of its contacts puts on the ground (contact points and
+    flat feet's soles), in the contacts' order, each once."""
+    return list(dict.fromkeys(p for c in model.contacts.values() for p in c.ground_points))

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from gaitopt.model.contact import ground_points as all_ground_points
 from gaitopt.numeric import call
 
 
@@ -73,12 +74,7 @@ class GaitChecker:
         self.limits = limits
         self.method = method
         if ground_points is None:
-            ground_points = []
-            for c in model.contacts.values():
-                for p in [r.split(".")[0] for r in c.row_names if not r.endswith(".angle")] \
-                        + c.sole_points:
-                    if p not in ground_points:
-                        ground_points.append(p)
+            ground_points = all_ground_points(model)
         self.ground_points = ground_points
         self.locked = tuple(locked)
         self.resets = [model.hybrid.reset_with_locked(i, self.locked) if self.locked
@@ -144,7 +140,7 @@ class GaitChecker:
                 lam = np.atleast_2d(np.asarray(lamf(Xs[:n], Xs[n:], Ts)))
                 contact_viol = max(contact_viol, self._contact_violation(c, lam, nvec, tvec,
                                                                          d_traj))
-                held = c.held_points
+                held = c.ground_points
                 P = np.asarray(self._mapped(m.points_position, ni)(Xs[:n]))
                 for pname in self.ground_points:
                     if pname in held:

@@ -145,7 +145,7 @@ def analyse(simulator, *, jacobian: str = "variational", step: float = 1e-5,
     ``refine`` retakes it at the fixed point."""
     if jacobian not in ("variational", "fd"):
         raise ValueError(f"jacobian must be 'variational' or 'fd', not {jacobian!r}")
-    if jacobian == "variational" and getattr(simulator, "reanchor", False):
+    if jacobian == "variational" and simulator.reanchor:
         raise ValueError("a re-anchored simulator's step depends on its start state beyond the "
                          "flow: use jacobian='fd'")
     model = simulator.model

@@ -130,7 +130,6 @@ class HybridSimulator:
         self.controllers, self.funcs, self.flow, self._outputs = _BUILT[key]
         self._reasons = list(_REASONS)
         self.params = [self.gait_parameters(gait, i) for i in range(len(gait.domains))]
-        self._dh0 = None
 
     def _build(self, integrator, step, compiled):
         """Closed-loop Functions and the flow of every domain (``step``: the RK4 step, s)."""
@@ -179,7 +178,7 @@ class HybridSimulator:
             sole = []
             if d.reset.impact is not None and d.guard.kind == "point_height":
                 sole = [p for p in model.contacts[d.reset.impact].sole_points
-                        if p != d.guard.point and p not in c.held_points]
+                        if p != d.guard.point and p not in c.ground_points]
             P_all = model.points_position(q)
             if c.angle_link is not None:
                 # the centre of pressure inside the sole: back Fn <= Mz <= front Fn
@@ -348,16 +347,14 @@ class HybridSimulator:
         b0, b1 = p[na], p[na + 1]
         theta = float(call(ctl.outs.theta, q))
         span = b1 - theta
-        if not span > 0.5 * (b1 - b0):
-            return self.params            # too far from the gait's start: left as designed
-        ds = float(call(ctl.outs.dtheta, q, dq)) / span
+        ds = float(call(ctl.outs.dtheta, q, dq)) / span if span > 0 else 0.0
         if not ds > 0:
+            # the hip is already past the step's end, or not moving forward: there is no phase
+            # left to re-anchor over; the step runs as designed and its phase events report it
             return self.params
-        if self._dh0 is None:
-            qs = ca.SX.sym("q", n)
-            self._dh0 = ca.Function("dh0", [qs], [ca.jacobian(ctl.outs.h0(qs), qs)])
         h0 = np.atleast_1d(call(ctl.outs.h0, q)).astype(float)
-        dh0 = np.atleast_2d(call(self._dh0, q)) @ dq
+        # dh0/dq dq: the output rate with a zero Bézier (y2 = h0 - 0)
+        dh0 = np.atleast_1d(call(ctl.outs.dy2, q, dq, np.zeros_like(alpha), [b0, b1]))
         alpha[:, 0] = h0
         alpha[:, 1] = h0 + dh0 / ((M1 - 1) * ds)
         p[:na] = alpha.reshape(-1, order="F")

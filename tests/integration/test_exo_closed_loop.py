@@ -184,7 +184,7 @@ def test_library_gaits_keep_the_whole_swing_sole_above_the_ground(setup):
     model, lib, _ = setup
     c = model.contacts["swing_flat_foot"]
     assert set(c.sole_points) == {"swing_heel", "swing_toe"}
-    assert model.contacts["flat_foot"].held_points == {"stance_heel", "stance_toe"}
+    assert set(model.contacts["flat_foot"].ground_points) == {"stance_heel", "stance_toe"}
     i = model.point_names.index("swing_toe")
     for g in lib.gaits:
         q = g.domains[0].q

@@ -101,6 +101,13 @@ class Gait(_Strict):
                                    "Poincaré map's perturbed steps) stay inside the cone")
     min_normal_force_N: float = Field(1.0, ge=0)
     zmp_margin_m: float = Field(0.02, ge=0)
+    held_sole_heights: bool = Field(
+        False, description="also keep the sole points a flat-foot contact holds through the "
+        "foot's angle (the toe when the heel is the contact point) at height >= 0 at every "
+        "node. Redundant in continuous time (the angle constraint acts at acceleration level); "
+        "in the discrete problem it bounds the sole's collocation drift. exo8 needs it (without "
+        "it the seed converges to a gait whose re-integration misses by 2.2 %); exo_flatfoot "
+        "does not converge with it (500 iterations)")
     output_gain: float = Field(10.0, gt=0, description="epsilon of the output dynamics imposed "
                                "at every node, d2y2 + 2 eps dy2 + eps^2 y2 = 0 (eq. (24) with "
                                "k_d = 2 eps, 2 k_p = eps^2), 1/s")
@@ -131,6 +138,16 @@ class Solver(_Strict):
                                 "begins with")
     warm_max_iter: int = Field(40, ge=1, description="iterations a warm-started solve may take "
                                "before the sweep retries through an intermediate speed")
+    nlp_scaling: Literal["none", "gradient-based"] = Field(
+        "none", description="IPOPT's nlp_scaling_method. gaitopt's constraints are written in "
+        "their physical units; IPOPT's gradient-based row scaling (its default) shrinks the "
+        "output-dynamics rows (gradients up to 5e3) by up to 50x and, measured on the rabbit "
+        "problem, triples the cold-start iterations (52-127 vs 24-57) with regularisation up "
+        "to 1e14 on the way")
+    pivot_order: Literal["auto", "amd", "amf", "qamd", "pord", "metis"] = Field(
+        "metis", description="MUMPS' fill-reducing order of the KKT system (IPOPT's "
+        "mumps_pivot_order; 'auto' is MUMPS' own choice). Measured on the rabbit problem: "
+        "METIS 236k factor entries and ~20 ms per iteration, auto (AMF) 325k and ~27 ms")
 
 
 class Library(_Strict):

@@ -26,6 +26,9 @@ gait:
   friction_coefficient: 0.8
   min_normal_force_N: 20.0
   zmp_margin_m: 0.01
+  # the flat-foot domain keeps the stance toe (held through the foot angle) at height >= 0 at
+  # every node: without it the seed converges to a gait whose re-integration misses by 2.2 %
+  held_sole_heights: true
 transcription:
   method: hermite_simpson
 library:
@@ -36,3 +39,9 @@ checks:
   # iterations from the initial guess): each interval's re-integration error is accepted up to 1%
   # of its state component's range.
   dynamics_tol: 1.0e-2
+solver:
+  # The seed solve is sensitive to IPOPT's path: with gaitopt's defaults (no row scaling, METIS
+  # order) it stops at 500 iterations; IPOPT's gradient-based scaling with MUMPS' own order
+  # converges (169 iterations, ~24 s).
+  nlp_scaling: gradient-based
+  pivot_order: auto

@@ -71,7 +71,11 @@ class GaitProblem:
             except ValueError as exc:
                 raise ConfigError.single(source, key + ".positions", str(exc), positions) \
                     from None
-            free = [p for p in ground if p not in d.contact.ground_points]
+            # ground points the contact does not hold stay above the ground at every node
+            # (gait.held_sole_heights: also those it holds only through a foot angle)
+            held = (d.contact.constrained_points if g.held_sole_heights
+                    else d.contact.ground_points)
+            free = [p for p in ground if p not in held]
             frac = fractions[d.index] if fractions[d.index] else max(free_share, 0.05) / max(
                 n_free, 1)
             self.domains.append(DomainPlan(

@@ -161,11 +161,16 @@ class ContactMode:
         return [name for name, p in pts.items() if abs(p.value[1] - y_ref) < 1e-9]
 
     @property
+    def constrained_points(self) -> list[str]:
+        """Points whose coordinates are rows of this contact's constraint (not a foot angle)."""
+        return list(dict.fromkeys(r.split(".")[0] for r in self.row_names
+                                  if not r.endswith(".angle")))
+
+    @property
     def ground_points(self) -> list[str]:
         """Points this contact keeps on the ground: its constrained point and, when it holds a
         flat foot's angle, the rest of the sole (heel and toe)."""
-        pts = [r.split(".")[0] for r in self.row_names if not r.endswith(".angle")]
-        return list(dict.fromkeys(pts + self.sole_points))
+        return list(dict.fromkeys(self.constrained_points + self.sole_points))
 
 
     def foot_span(self) -> tuple[float, float]:

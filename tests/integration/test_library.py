@@ -203,3 +203,16 @@ def test_other_transcription_and_cost_solve_and_pass_the_checks(tmp_path, overri
     assert len(res.sweep.gaits) == 1 and not res.sweep.failures, res.sweep.failures
     g = res.sweep.gaits[0]
     assert g.residuals["periodicity"] < 1e-6 and abs(g.speed - 0.5) < 1e-6
+
+
+def test_exo8_seed_gait_solves_and_passes_the_check(tmp_path):
+    """The shipped exo8 run (three domains) from its initial guess: a changed constraint set
+    once made it converge to a gait whose re-integration missed by 2.2 %, unnoticed because the
+    shipped library file was older. ~30 s."""
+    run = ROOT / "configs" / "runs" / "exo8.yaml"
+    res = generate_library(run, tmp_path / "exo8.h5", overrides=["library.speeds_mps=[1.0]"])
+    assert not res.sweep.failures, res.sweep.failures
+    g, = res.sweep.gaits
+    assert g.accepted and g.status == "SUCCEEDED"
+    assert g.residuals["dynamics"] < 1e-2 and g.residuals["periodicity"] < 1e-6
+    assert [d.name for d in g.domains] == ["heel_contact", "flat_foot", "toe_contact"]

@@ -40,16 +40,21 @@ def main() -> int:
         nlp = GaitNLP(GaitProblem(model, cfg, path), cfg.transcription.method,
                       cfg.transcription.dynamics, prune_fixed=prune)
         solver = GaitSolver(nlp, max_iter=s.max_iter, tol=s.tol,
-                            constr_viol_tol=s.constr_viol_tol, print_level=0)
+                            constr_viol_tol=s.constr_viol_tol, print_level=0,
+                            nlp_scaling=s.nlp_scaling, pivot_order=s.pivot_order)
         x0 = seed_guess(nlp, args.speed, 0.0)
+        t0 = time.perf_counter()
+        solver._instance(False)            # the IPOPT build, timed apart from the solve
+        build = time.perf_counter() - t0
         t0 = time.perf_counter()
         res = solver.solve([args.speed, 0.0], x0)
         rows.append((prune, nlp.n_g, nlp.n_pruned, res.ipopt_status, res.iterations,
-                     time.perf_counter() - t0, res.objective))
+                     time.perf_counter() - t0, res.objective, build))
     print(f"exo_flatfoot seed gait at {args.speed} m/s, cold start from the task-space seed")
-    print(f"{'rows dropped':>12} {'n_g':>6} {'status':>18} {'iter':>5} {'wall s':>8} {'cost':>10}")
-    for prune, ng, npr, st, it, wt, obj in rows:
-        print(f"{npr:12d} {ng:6d} {st:>18} {it:5d} {wt:8.2f} {obj:10.2f}")
+    print(f"{'rows dropped':>12} {'n_g':>6} {'status':>18} {'iter':>5} {'solve s':>8} "
+          f"{'build s':>8} {'cost':>10}")
+    for prune, ng, npr, st, it, wt, obj, bt in rows:
+        print(f"{npr:12d} {ng:6d} {st:>18} {it:5d} {wt:8.2f} {bt:8.2f} {obj:10.2f}")
     print(f"ratio (kept / dropped): {rows[0][5] / rows[1][5]:.1f}x wall time, "
           f"{rows[0][4] / max(rows[1][4], 1):.1f}x iterations")
     return 0

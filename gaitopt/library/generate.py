@@ -1,7 +1,10 @@
 """``generate_library``: run file -> checked gait library on disk (the CLI's main job).
 
-Checkpointing: after every finished gait the run writes ``<output>.partial`` (same format,
-``complete = false``) atomically. Started again with the same resolved config and model, the run
+Checkpointing: after a finished gait the run writes ``<output>.partial`` (same format,
+``complete = false``) atomically, at most once per ``checkpoint_every_s`` seconds (rewriting the
+growing file after each of the rabbit library's sub-second gaits cost 0.9 s of a 10 s run), and
+always when the run is interrupted (KeyboardInterrupt) or a solve raises: a killed process loses
+at most that interval's gaits. Started again with the same resolved config and model, the run
 reuses the gaits of the checkpoint instead of solving them again; the final file is written
 atomically and the checkpoint removed. A checkpoint of another config or model is set aside, not
 used.
@@ -39,8 +42,9 @@ def checkpoint_path(output: Path) -> Path:
 
 def generate_library(run_path, output, *, overrides: list[str] | None = None,
                      progress: Callable[[Event], None] | None = None,
-                     resume: bool = True) -> GenerateResult:
-    """Solve the library described by ``run_path`` and write it to ``output`` (HDF5)."""
+                     resume: bool = True, checkpoint_every_s: float = 2.0) -> GenerateResult:
+    """Solve the library described by ``run_path`` and write it to ``output`` (HDF5).
+    ``checkpoint_every_s``: least time between two checkpoint writes (0: after every gait)."""
     t0 = time.perf_counter()
     run_path, output = Path(run_path), Path(output)
     cfg = load_run_config(run_path, overrides)
@@ -61,7 +65,8 @@ def generate_library(run_path, output, *, overrides: list[str] | None = None,
                     done = []   # written by a different NLP layout: not resumable
         except LibraryFormatError:
             done = []
-    state = {"gaits": list(done), "failures": []}
+    state = {"gaits": list(done), "failures": [], "written": time.perf_counter(),
+             "dirty": False}
 
     def lib_file(complete: bool, gaits, failures) -> LibraryFile:
         return LibraryFile(model_name=model.name, model_hash=model.hash, model_yaml=model_yaml,
@@ -71,15 +76,26 @@ def generate_library(run_path, output, *, overrides: list[str] | None = None,
                            attrs={"run_name": cfg.name, "transcription": cfg.transcription.method,
                                   "n_intervals": cfg.transcription.n_intervals})
 
+    def checkpoint():
+        write_library(part, lib_file(False, state["gaits"], state["failures"]),
+                      base_type=model.spec.base.type)
+        state["written"], state["dirty"] = time.perf_counter(), False
+
     def on_gait(item):
         if isinstance(item, Failure):
             state["failures"].append(item)
         else:
             state["gaits"].append(item)
-        write_library(part, lib_file(False, state["gaits"], state["failures"]),
-                      base_type=model.spec.base.type)
+        state["dirty"] = True
+        if time.perf_counter() - state["written"] >= checkpoint_every_s:
+            checkpoint()
 
-    result = builder.run(done=done, on_gait=on_gait)
+    try:
+        result = builder.run(done=done, on_gait=on_gait)
+    except BaseException:
+        if state["dirty"]:
+            checkpoint()
+        raise
     write_library(output, lib_file(True, result.gaits, result.failures),
                   base_type=model.spec.base.type)
     if part.exists():

@@ -158,6 +158,24 @@ def test_interrupted_run_resumes_from_its_checkpoint(small_library, tmp_path):
     assert res.sweep.gaits[1].objective == lib.gaits[0].objective  # reused, not re-solved
 
 
+def test_interrupted_run_leaves_every_finished_gait_in_its_checkpoint(tmp_path):
+    """Checkpoints are throttled in time, but an interrupt (Ctrl-C) still writes every gait
+    finished so far; the next run resumes from them."""
+    out = tmp_path / "stopped.h5"
+
+    def stop_after_two(event):
+        if event.kind == "gait" and event.done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        generate_library(RUN, out, progress=stop_after_two, checkpoint_every_s=1e9)
+    assert not out.exists()
+    part = read_library(checkpoint_path(out), allow_partial=True)
+    assert len(part.gaits) == 2 and not part.complete
+    res = generate_library(RUN, out)
+    assert res.resumed == 2 and len(res.sweep.gaits) == 3 and not checkpoint_path(out).exists()
+
+
 def test_cli_generate_show_plot_export(small_library, tmp_path, capsys):
     assert main(["library", "show", str(small_library.path)]) == 0
     out = capsys.readouterr().out

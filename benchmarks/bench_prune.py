@@ -41,7 +41,7 @@ def main() -> int:
                       cfg.transcription.dynamics, prune_fixed=prune)
         solver = GaitSolver(nlp, max_iter=s.max_iter, tol=s.tol,
                             constr_viol_tol=s.constr_viol_tol, print_level=0,
-                            nlp_scaling=s.nlp_scaling, pivot_order=s.pivot_order)
+                            nlp_scaling=s.nlp_scaling, pivot_order=s.pivot_order, cse=s.cse)
         x0 = seed_guess(nlp, args.speed, 0.0)
         t0 = time.perf_counter()
         solver._instance(False)            # the IPOPT build, timed apart from the solve

@@ -138,6 +138,12 @@ class Solver(_Strict):
                                 "begins with")
     warm_max_iter: int = Field(40, ge=1, description="iterations a warm-started solve may take "
                                "before the sweep retries through an intermediate speed")
+    warm_watchdog_trigger: int = Field(
+        1, ge=0, description="IPOPT's watchdog_shortened_iter_trigger for warm starts: after "
+        "this many shortened line-search steps the watchdog tries the full step. Measured on the "
+        "rabbit sweep: from the neighbour's solution the filter rejects the full Newton step "
+        "for 10 iterations (IPOPT's default trigger) before the watchdog accepts it; 1 cuts a "
+        "warm solve from 18 to 9 iterations")
     nlp_scaling: Literal["none", "gradient-based"] = Field(
         "none", description="IPOPT's nlp_scaling_method. gaitopt's constraints are written in "
         "their physical units; IPOPT's gradient-based row scaling (its default) shrinks the "
@@ -148,6 +154,9 @@ class Solver(_Strict):
         "metis", description="MUMPS' fill-reducing order of the KKT system (IPOPT's "
         "mumps_pivot_order; 'auto' is MUMPS' own choice). Measured on the rabbit problem: "
         "METIS 236k factor entries and ~20 ms per iteration, auto (AMF) 325k and ~27 ms")
+    cse: bool = Field(True, description="merge common subexpressions of the NLP (casadi's cse) "
+                      "before IPOPT's derivatives are built: same values, smaller Hessian "
+                      "(rabbit 609k -> 357k instructions; library 8.9 s -> 7.2 s)")
 
 
 class Library(_Strict):

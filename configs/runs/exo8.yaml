@@ -40,8 +40,10 @@ checks:
   # of its state component's range.
   dynamics_tol: 1.0e-2
 solver:
-  # The seed solve is sensitive to IPOPT's path: with gaitopt's defaults (no row scaling, METIS
-  # order) it stops at 500 iterations; IPOPT's gradient-based scaling with MUMPS' own order
-  # converges (169 iterations, ~24 s).
+  # The seed solve is sensitive to IPOPT's path (rounding included): with gaitopt's defaults (no
+  # row scaling, METIS order, merged subexpressions) it stops at 500 iterations or converges to a
+  # gait whose re-integration misses by 2.2 %; IPOPT's gradient-based scaling with MUMPS' own
+  # order on the unmerged expressions converges (169 iterations, ~24 s).
   nlp_scaling: gradient-based
   pivot_order: auto
+  cse: false

@@ -90,7 +90,8 @@ class GaitSolver:
     def __init__(self, nlp: GaitNLP, *, max_iter: int = 500, tol: float = 1e-8,
                  constr_viol_tol: float = 1e-8, print_level: int = 0, mu_init_warm: float = 1e-4,
                  warm_max_iter: int = 40, warm_push: float = 1e-3,
-                 nlp_scaling: str = "none", pivot_order: str = "metis"):
+                 nlp_scaling: str = "none", pivot_order: str = "metis", cse: bool = True,
+                 warm_watchdog_trigger: int = 1):
         self.nlp = nlp
         self.max_iter = max_iter
         base = {"ipopt.max_iter": max_iter, "ipopt.tol": tol,
@@ -105,13 +106,15 @@ class GaitSolver:
         self._warm_opts = dict(base, **{"ipopt.warm_start_init_point": "yes",
                                         "ipopt.max_iter": min(warm_max_iter, max_iter),
                                         "ipopt.mu_init": mu_init_warm,
+                                        "ipopt.watchdog_shortened_iter_trigger":
+                                            warm_watchdog_trigger,
                                         "ipopt.warm_start_bound_push": warm_push,
                                         "ipopt.warm_start_bound_frac": warm_push,
                                         "ipopt.warm_start_slack_bound_push": warm_push,
                                         "ipopt.warm_start_slack_bound_frac": warm_push,
                                         "ipopt.warm_start_mult_bound_push": warm_push})
         t0 = time.perf_counter()
-        self._nlp_function = nlp.nlp_dict()
+        self._nlp_function = nlp.nlp_dict(cse)
         self._cold = None
         self._warm = None
         self._derivatives: dict = {}

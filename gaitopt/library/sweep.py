@@ -76,7 +76,8 @@ class LibraryBuilder:
                                  constr_viol_tol=s.constr_viol_tol, print_level=s.print_level,
                                  mu_init_warm=s.mu_init_warm, warm_max_iter=s.warm_max_iter,
                                  warm_push=s.warm_bound_push, nlp_scaling=s.nlp_scaling,
-                                 pivot_order=s.pivot_order)
+                                 pivot_order=s.pivot_order, cse=s.cse,
+                                 warm_watchdog_trigger=s.warm_watchdog_trigger)
         self.checker = GaitChecker(model, CheckLimits.from_config(cfg), tr.method,
                                    self.problem.ground_points, self.problem.locked)
         self.progress = progress or (lambda e: None)

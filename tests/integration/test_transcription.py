@@ -93,3 +93,18 @@ def test_problem_size_and_names(nlp):
                      "d0.dy2_start", "d0.guard", "d0.impact", "d0.reset_continuity", "speed",
                      "d0.normal_force", "d0.friction", "clearance"):
         assert expected in names, expected
+
+
+def test_merged_subexpressions_change_no_value(nlp, rng):
+    """nlp_dict(cse=True), what IPOPT gets by default, evaluates f and g exactly as the
+    transcription wrote them, with fewer instructions."""
+    plain, merged = nlp.nlp_dict(cse=False), nlp.nlp_dict(cse=True)
+    fp = ca.Function("p", [plain["x"], plain["p"]], [plain["f"], plain["g"]])
+    fm = ca.Function("m", [merged["x"], merged["p"]], [merged["f"], merged["g"]])
+    assert fm.n_instructions() < fp.n_instructions()
+    for _ in range(3):
+        x = rng.normal(scale=0.5, size=nlp.n_x) + 1.0   # durations away from 0
+        p = [0.4, 0.05]
+        for a, b in zip(fp(x, p), fm(x, p)):
+            a, b = np.asarray(a).ravel(), np.asarray(b).ravel()
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(a).max()))

@@ -85,7 +85,14 @@ _EVAL_KEYS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_gr
 
 
 class GaitSolver:
-    """Holds the IPOPT instances of one :class:`GaitNLP`; call :meth:`solve` many times."""
+    """Holds the IPOPT instances of one :class:`GaitNLP`; call :meth:`solve` many times.
+
+    ``nlp_scaling``: IPOPT's ``nlp_scaling_method`` ("none" by default: the constraints are in
+    physical units and IPOPT's gradient-based scaling tripled the rabbit's cold iterations);
+    ``pivot_order``: MUMPS' fill-reducing order, a key of ``_PIVOT_ORDER``; ``cse``: merge
+    common subexpressions of f and g before the derivatives are built;
+    ``warm_watchdog_trigger``: IPOPT's ``watchdog_shortened_iter_trigger`` for warm starts.
+    Both instances share one set of derivative Functions, built with the first."""
 
     def __init__(self, nlp: GaitNLP, *, max_iter: int = 500, tol: float = 1e-8,
                  constr_viol_tol: float = 1e-8, print_level: int = 0, mu_init_warm: float = 1e-4,

@@ -166,6 +166,12 @@ class Library(_Strict):
                                          "guess (default: the first speed)")
     max_retries: int = Field(3, ge=0, le=10, description="intermediate speeds tried before a "
                              "speed is given up")
+    seed_from: str | None = Field(
+        None, description="a gait library file (path relative to the run file) of the same "
+        "model and layout: the seed gait starts from the primal solution of its gait nearest the "
+        "seed speed (same slope if it has one) instead of the task-space initial guess. For "
+        "continuation across a changed problem, e.g. a friction reserve the cold seed cannot "
+        "reach")
 
     @model_validator(mode="after")
     def _speeds(self) -> "Library":

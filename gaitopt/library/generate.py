@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from gaitopt.errors import ConfigError
 from gaitopt.library.io import LibraryFile, LibraryFormatError, read_library, write_library
 from gaitopt.library.sweep import Event, Failure, LibraryBuilder, SweepResult
 from gaitopt.model import load_model
@@ -90,8 +91,9 @@ def generate_library(run_path, output, *, overrides: list[str] | None = None,
         if time.perf_counter() - state["written"] >= checkpoint_every_s:
             checkpoint()
 
+    seeds = _seed_gaits(cfg, run_path, model, builder) if cfg.library.seed_from else None
     try:
-        result = builder.run(done=done, on_gait=on_gait)
+        result = builder.run(done=done, on_gait=on_gait, seeds=seeds)
     except BaseException:
         if state["dirty"]:
             checkpoint()
@@ -101,6 +103,32 @@ def generate_library(run_path, output, *, overrides: list[str] | None = None,
     if part.exists():
         part.unlink()
     return GenerateResult(output, result, len(done), time.perf_counter() - t0)
+
+
+def _seed_gaits(cfg, run_path: Path, model, builder: LibraryBuilder) -> list:
+    """The accepted gaits of ``library.seed_from`` as primal starts for this NLP."""
+    key = "library.seed_from"
+    path = (run_path.parent / cfg.library.seed_from).resolve()
+    if not path.is_file():
+        raise ConfigError.single(run_path, key, "no such library file", str(path))
+    try:
+        lib = read_library(path)
+    except LibraryFormatError as exc:
+        raise ConfigError.single(run_path, key, f"not a usable library: {exc}",
+                                 str(path)) from None
+    if lib.model_hash != model.hash:
+        raise ConfigError.single(run_path, key, f"written for another model "
+                                 f"({lib.model_name}, hash {lib.model_hash[:16]})", str(path),
+                                 f"a library of model {model.name} (hash {model.hash[:16]})")
+    gaits = [g for g in lib.gaits if g.accepted]
+    if not gaits:
+        raise ConfigError.single(run_path, key, "has no accepted gait", str(path))
+    if not _restore_warm_start(builder, gaits):
+        raise ConfigError.single(run_path, key, "its gaits do not fit this run's grid or "
+                                 "Bezier degree", str(path),
+                                 "a library generated with the same domains, intervals and "
+                                 "Bezier degree")
+    return gaits
 
 
 def _restore_warm_start(builder: LibraryBuilder, gaits) -> bool:

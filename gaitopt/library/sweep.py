@@ -150,10 +150,12 @@ class LibraryBuilder:
 
     # ---------------------------------------------------------------------------- library
     def run(self, done: list[Gait] | None = None,
-            on_gait: Callable[[Gait | Failure], None] | None = None) -> SweepResult:
+            on_gait: Callable[[Gait | Failure], None] | None = None,
+            seeds: list[Gait] | None = None) -> SweepResult:
         """Solve the whole library. ``done``: gaits already solved (a resumed run) are reused,
         not solved again. ``on_gait`` is called after every accepted gait or failure (used to
-        checkpoint)."""
+        checkpoint). ``seeds``: gaits (primal vectors for this NLP, ``library.seed_from``) whose
+        nearest one starts each slope's seed solve instead of the initial guess."""
         t0 = time.perf_counter()
         lib = self.cfg.library
         speeds = list(lib.speeds_mps)
@@ -170,7 +172,11 @@ class LibraryBuilder:
             if key in have:
                 seed = have[key]
             else:
-                seed = self._step(seed_v, slope, previous_seed, 0)
+                start = previous_seed
+                if seeds:
+                    start = min(seeds, key=lambda g: (abs(g.slope - slope),
+                                                      abs(g.speed_target - seed_v)))
+                seed = self._step(seed_v, slope, start, 0)
                 callback(seed if seed.accepted else _failure(seed))
             self._done += 1
             self._report("gait" if seed.accepted else "failure", seed)

@@ -209,3 +209,26 @@ def test_ramp_walk_is_reported_where_it_fails(setup):
     assert plain.fell and 1 <= plain.completed_steps < 4
     assert "sole met the ground" in plain.reason
     assert plain.step_times[0] < 0.95 * g.step_duration        # the early touchdown
+
+
+def test_exo8_gaits_with_friction_reserve_are_certified():
+    """exo8.yaml's gaits ride on the friction cone: the Poincaré map's perturbed steps leave it.
+    The exo8_reserve run (5 % of mu in reserve, output gain 20, seeded from exo8.h5) gives a
+    three-domain gait that is locally exponentially stable at its own gain."""
+    from gaitopt.verify.controller import Gains
+    from gaitopt.verify.poincare import analyse
+
+    model = load_model(ROOT / "configs" / "models" / "exo8.yaml")
+    plain = read_library(ROOT / "gait_library" / "exo8.h5")
+    reserve = read_library(ROOT / "gait_library" / "exo8_reserve.h5")
+    cfg = json.loads(reserve.config_json)["gait"]
+    assert cfg["friction_margin"] == 0.05 and cfg["output_gain"] == 20.0
+    limits = Limits(friction_coefficient=float(cfg["friction_coefficient"]))
+    gains = Gains(eps=20.0)
+    g_plain = next(g for g in plain.gaits if abs(g.speed_target - 1.0) < 1e-9)
+    g_res = next(g for g in reserve.gaits if abs(g.speed_target - 1.0) < 1e-9)
+    with pytest.raises(RuntimeError, match="fell during the Poincaré map: friction cone"):
+        analyse(HybridSimulator(model, g_plain, gains=gains, limits=limits, compiled=False))
+    res = analyse(HybridSimulator(model, g_res, gains=gains, limits=limits, compiled=False))
+    assert res.residual < 1e-8
+    assert res.stable and 0.5 < res.spectral_radius < 1.0

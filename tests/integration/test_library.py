@@ -234,3 +234,26 @@ def test_exo8_seed_gait_solves_and_passes_the_check(tmp_path):
     assert g.accepted and g.status == "SUCCEEDED"
     assert g.residuals["dynamics"] < 1e-2 and g.residuals["periodicity"] < 1e-6
     assert [d.name for d in g.domains] == ["heel_contact", "flat_foot", "toe_contact"]
+
+
+def test_seed_from_a_library_starts_the_seed_solve_there(small_library, tmp_path):
+    """library.seed_from: the seed gait starts from a library's primal solution (continuation
+    across a changed problem); a file of another model, or of another grid, is refused by key."""
+    text = RUN.read_text().replace("../../configs/models/", str(ROOT / "configs" / "models") + "/")
+    assert str(ROOT) in text
+    run = tmp_path / "seeded.yaml"
+    run.write_text(text + f"\n# seeded\n")
+    cold = generate_library(run, tmp_path / "cold.h5", overrides=["library.speeds_mps=[0.5]"])
+    seeded = generate_library(run, tmp_path / "seeded.h5", overrides=[
+        "library.speeds_mps=[0.5]", f"library.seed_from={small_library.path}"])
+    (gc,), (gs,) = cold.sweep.gaits, seeded.sweep.gaits
+    assert gs.accepted and gs.objective == pytest.approx(gc.objective, rel=1e-6)
+    assert gs.solve_stats["iterations"] < gc.solve_stats["iterations"]
+    with pytest.raises(GaitoptError, match="library.seed_from.*another model"):
+        generate_library(run, tmp_path / "x.h5", overrides=[
+            f"library.seed_from={ROOT / 'gait_library' / 'exo8.h5'}"])
+    with pytest.raises(GaitoptError, match="library.seed_from.*grid"):
+        generate_library(run, tmp_path / "x.h5", overrides=[
+            f"library.seed_from={small_library.path}", "transcription.n_intervals=12"])
+    with pytest.raises(GaitoptError, match="library.seed_from.*no such"):
+        generate_library(run, tmp_path / "x.h5", overrides=["library.seed_from=missing.h5"])

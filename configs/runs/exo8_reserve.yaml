@@ -1,0 +1,52 @@
+# exo8 with a closed-loop certificate: the gaits of exo8.yaml re-solved with 5 % of the friction
+# coefficient in reserve (|F_t| <= 0.95 mu F_n at every node) and output dynamics of gain 20 1/s,
+# seeded from the shipped exo8 library (a cold seed with the reserve stops at 500 iterations).
+# The exo8.yaml gaits ride on the friction cone, so the Poincare map's perturbed steps leave it;
+# these are certified by `gaitopt verify` at their own gain (eps = 20). Generate exo8.yaml first.
+format: gaitopt-run/1
+name: exo8_reserve
+model: ../models/exo8.yaml
+gait:
+  bezier_degree: 4
+  hip_point: hip
+  outputs: {positions: [theta_a, theta_k, theta_h, theta_sk, theta_sa]}
+  domains:
+    heel_contact: {n_intervals: 6, time_fraction: 0.15}
+    flat_foot:
+      n_intervals: 12
+      time_fraction: 0.55
+      outputs: {positions: [theta_k, theta_h, theta_sk, theta_sa], velocity: true}
+    toe_contact: {n_intervals: 8, time_fraction: 0.30}
+  human_torque: zero
+  cost: torque_squared
+  step_duration_s: {min: 0.4, max: 1.0}
+  step_length_m: {min: 0.3, max: 0.9}
+  clearance: {point: swing_toe, domain: flat_foot, height_m: 0.02}
+  retraction: false
+  friction_coefficient: 0.8
+  friction_margin: 0.05
+  output_gain: 20.0
+  min_normal_force_N: 20.0
+  zmp_margin_m: 0.01
+  # the flat-foot domain keeps the stance toe (held through the foot angle) at height >= 0 at
+  # every node: without it the seed converges to a gait whose re-integration misses by 2.2 %
+  held_sole_heights: true
+transcription:
+  method: hermite_simpson
+library:
+  speeds_mps: [0.9, 1.0, 1.1]
+  seed_speed_mps: 1.0
+  seed_from: ../../gait_library/exo8.h5
+checks:
+  # The per-domain grids are coarse (6/12/8 intervals; finer grids did not converge within 500
+  # iterations from the initial guess): each interval's re-integration error is accepted up to 1%
+  # of its state component's range.
+  dynamics_tol: 1.0e-2
+solver:
+  # The seed solve is sensitive to IPOPT's path (rounding included): with gaitopt's defaults (no
+  # row scaling, METIS order, merged subexpressions) it stops at 500 iterations or converges to a
+  # gait whose re-integration misses by 2.2 %; IPOPT's gradient-based scaling with MUMPS' own
+  # order on the unmerged expressions converges (169 iterations, ~24 s).
+  nlp_scaling: gradient-based
+  pivot_order: auto
+  cse: false

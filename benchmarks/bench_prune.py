@@ -34,14 +34,11 @@ def main() -> int:
     path = ROOT / "configs" / "runs" / "exo_flatfoot.yaml"
     cfg = load_run_config(path)
     model = load_model(cfg.model_path(path))
-    s = cfg.solver
     rows = []
     for prune in (False, True):
         nlp = GaitNLP(GaitProblem(model, cfg, path), cfg.transcription.method,
                       cfg.transcription.dynamics, prune_fixed=prune)
-        solver = GaitSolver(nlp, max_iter=s.max_iter, tol=s.tol,
-                            constr_viol_tol=s.constr_viol_tol, print_level=0,
-                            nlp_scaling=s.nlp_scaling, pivot_order=s.pivot_order, cse=s.cse)
+        solver = GaitSolver.from_config(nlp, cfg.solver, print_level=0)
         x0 = seed_guess(nlp, args.speed, 0.0)
         t0 = time.perf_counter()
         solver._instance(False)            # the IPOPT build, timed apart from the solve

@@ -130,6 +130,18 @@ class GaitSolver:
         self._g_fun = None
         self.build_time_s = time.perf_counter() - t0
 
+    @classmethod
+    def from_config(cls, nlp: GaitNLP, s, **override) -> "GaitSolver":
+        """The solver a run file's ``solver:`` section (:class:`gaitopt.runconfig.Solver`)
+        describes; ``override``: keyword arguments that replace the file's values."""
+        kw = dict(max_iter=s.max_iter, tol=s.tol, constr_viol_tol=s.constr_viol_tol,
+                  print_level=s.print_level, mu_init_warm=s.mu_init_warm,
+                  warm_max_iter=s.warm_max_iter, warm_push=s.warm_bound_push,
+                  nlp_scaling=s.nlp_scaling, pivot_order=s.pivot_order, cse=s.cse,
+                  warm_watchdog_trigger=s.warm_watchdog_trigger)
+        kw.update(override)
+        return cls(nlp, **kw)
+
     def _instance(self, warm: bool):
         attr = "_warm" if warm else "_cold"
         if getattr(self, attr) is None:

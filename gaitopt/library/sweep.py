@@ -14,10 +14,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable
-
-import numpy as np
 
 from gaitopt.collocation.problem import GaitProblem
 from gaitopt.collocation.seed import seed_guess
@@ -71,13 +68,7 @@ class LibraryBuilder:
         self.problem = GaitProblem(model, cfg)
         tr = cfg.transcription
         self.nlp = GaitNLP(self.problem, tr.method, tr.dynamics)
-        s = cfg.solver
-        self.solver = GaitSolver(self.nlp, max_iter=s.max_iter, tol=s.tol,
-                                 constr_viol_tol=s.constr_viol_tol, print_level=s.print_level,
-                                 mu_init_warm=s.mu_init_warm, warm_max_iter=s.warm_max_iter,
-                                 warm_push=s.warm_bound_push, nlp_scaling=s.nlp_scaling,
-                                 pivot_order=s.pivot_order, cse=s.cse,
-                                 warm_watchdog_trigger=s.warm_watchdog_trigger)
+        self.solver = GaitSolver.from_config(self.nlp, cfg.solver)
         self.checker = GaitChecker(model, CheckLimits.from_config(cfg), tr.method,
                                    self.problem.ground_points, self.problem.locked)
         self.progress = progress or (lambda e: None)

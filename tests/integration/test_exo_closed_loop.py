@@ -215,7 +215,6 @@ def test_exo8_gaits_with_friction_reserve_are_certified():
     """exo8.yaml's gaits ride on the friction cone: the Poincaré map's perturbed steps leave it.
     The exo8_reserve run (5 % of mu in reserve, output gain 20, seeded from exo8.h5) gives a
     three-domain gait that is locally exponentially stable at its own gain."""
-    from gaitopt.verify.controller import Gains
     from gaitopt.verify.poincare import analyse
 
     model = load_model(ROOT / "configs" / "models" / "exo8.yaml")

@@ -242,7 +242,7 @@ def test_seed_from_a_library_starts_the_seed_solve_there(small_library, tmp_path
     text = RUN.read_text().replace("../../configs/models/", str(ROOT / "configs" / "models") + "/")
     assert str(ROOT) in text
     run = tmp_path / "seeded.yaml"
-    run.write_text(text + f"\n# seeded\n")
+    run.write_text(text)
     cold = generate_library(run, tmp_path / "cold.h5", overrides=["library.speeds_mps=[0.5]"])
     seeded = generate_library(run, tmp_path / "seeded.h5", overrides=[
         "library.speeds_mps=[0.5]", f"library.seed_from={small_library.path}"])

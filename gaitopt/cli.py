@@ -30,6 +30,8 @@ class _Parser(argparse.ArgumentParser):
 _REANCHOR_HELP = ("re-anchor the virtual constraints at every step's start (y2 = dy2 = 0 there, "
                   "beta_0 = theta(q+)): the hybrid invariance correction of Morris & Grizzle "
                   "(2009)")
+_RAMP_HELP = ("walk the library's gaits on a ground of this slope (rad, positive uphill), the "
+              "swing foot kept parallel to it (Sec. VI-D); use with --reanchor")
 _HUMAN_HELP = ("the human's own controller in the decentralised loop: pd (joint-level PD on the "
                "posture with the orbit's torques as feedforward; default) or io (input-output "
                "linearising with the exoskeleton assumed on the orbit)")
@@ -353,7 +355,12 @@ def cmd_regulate(args) -> int:
 
     profile = parse_profile(args.profile)
     lib = read_library(args.file)
-    model = build_model(parse_model_spec(parse_yaml(lib.model_yaml, args.file), args.file))
+    if args.ground_slope is None:
+        model = build_model(parse_model_spec(parse_yaml(lib.model_yaml, args.file), args.file))
+    else:
+        from gaitopt.verify.trajectory import ramp_model
+
+        model = ramp_model(parse_yaml(lib.model_yaml, args.file), args.ground_slope, args.file)
     if "torso_pitch" not in model.human_joints:
         raise ConfigError.single(str(args.file), "model", "speed regulation needs a human "
                                  "torso joint 'torso_pitch'", value=model.name,
@@ -373,7 +380,8 @@ def cmd_regulate(args) -> int:
     stem = _stem(args.output, f"{Path(args.file).stem}_regulate")
     h5 = write_regulation(_output(stem, ".h5"), res, {"library": str(args.file),
                                                          "profile": args.profile,
-                                                         "decentralized": args.decentralized})
+                                                         "decentralized": args.decentralized,
+                                                         "ground_slope_rad": model.slope})
     png = plot_regulation(res, _output(stem, "_speed.png"))
     print(f"{'step':>4} {'desired':>8} {'gait v':>7} {'y1(x-)':>7} {'achieved':>8} "
           f"{'torso deg':>9} {'COP margin m':>12} {'|Ft|/mu Fn':>10}")
@@ -441,9 +449,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "the gait is interpolated (eqs. 15-16)")
     sim.add_argument("--slope", type=float, help="rad (default: the library's first slope)")
     sim.add_argument("--steps", type=int, default=10)
-    sim.add_argument("--ground-slope", type=float, help="walk the library's gaits on a ground "
-                     "of this slope (rad, positive uphill), the swing foot kept parallel to it "
-                     "(Sec. VI-D)")
+    sim.add_argument("--ground-slope", type=float, help=_RAMP_HELP)
     sim.add_argument("--perturb", help="initial-state increments, e.g. "
                      "q.torso_pitch=0.05,dq.stance_hip=-0.3 (SI units)")
     sim.add_argument("--eps", type=float, default=None,
@@ -466,6 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
     reg.add_argument("--decentralized", action="store_true", help="the decentralised "
                      "controller of Sec. V instead of the centralised one")
     reg.add_argument("--reanchor", action="store_true", help=_REANCHOR_HELP)
+    reg.add_argument("--ground-slope", type=float, help=_RAMP_HELP)
     reg.add_argument("--human", choices=("pd", "io"), default="pd", help=_HUMAN_HELP)
     reg.add_argument("--eps", type=float, default=None,
                      help=_EPS_HELP)

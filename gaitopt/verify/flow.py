@@ -62,13 +62,16 @@ def _rk4(f, x, p, h):
 
 
 class DomainIntegrator:
-    SUBSTEPS = 16
     """Fixed-step RK4 of one :class:`FlowDomain` with event location and sensitivities.
 
     ``h`` s is the step; ``chunk`` steps are taken per CasADi call. With ``compiled`` the step,
     its variational form and the events are compiled to C (:func:`gaitopt.model.codegen.
     compile_function`, cached on disk by content) — the same arithmetic, ~10x faster; without,
     CasADi's virtual machine evaluates them."""
+
+    SUBSTEPS = 16
+    GUARD_ZERO = 1e-4   # guard values at a domain's start within this count as zero (m, N):
+    #                     gaits leave the trailing foot up to ~20 um off the ground (measured)
 
     def __init__(self, dom: FlowDomain, n_x: int, n_p: int, h: float = 1e-3, chunk: int = 40,
                  compiled: bool = False):
@@ -178,6 +181,12 @@ class DomainIntegrator:
         # of pressure off the sole, say) fails at once: a later downward crossing would never
         # come. The guard (event 0) may start at zero (a foot just lifting off).
         bad = np.nonzero(~(e_prev[1:] > 0))[0]
+        # a guard that starts at zero within rounding (the trailing foot right after an impact)
+        # counts only once it has been above zero: its first downward crossing is a touchdown
+        # only after a lift-off, whatever the sign of the reset's rounding (a foot that does
+        # not lift off at all is one of the domain's own events)
+        if abs(e_prev[0]) <= self.GUARD_ZERO:
+            e_prev[0] = min(e_prev[0], 0.0)
         if bad.size:
             return DomainRun(np.zeros(1), x0[:, None], int(bad[0]) + 1, 0.0, x0,
                              np.eye(n) if variational else None)

@@ -81,9 +81,14 @@ def regulate(model, library, profile, *, gains=None, reg: RegulationGains = Regu
              reanchor: bool = False, torso: str = "torso_pitch",
              keep_segments: bool = True, compiled: bool | None = None) -> RegulationResult:
     """Walk the speed ``profile`` [(v_H,d m/s, steps)] with library gaits chosen by eqs.
-    (17)-(19). ``library`` is a :class:`~gaitopt.library.interpolate.GaitLibrary`."""
+    (17)-(19). ``library`` is a :class:`~gaitopt.library.interpolate.GaitLibrary`. On a
+    ``model`` whose ground slope differs from the library's (a ramp, Sec. VI-D: build it with
+    :func:`~gaitopt.verify.trajectory.ramp_model`) every gait is used with its foot-angle
+    outputs turned to the ground (:func:`~gaitopt.verify.trajectory.turned_gait`) and the walk
+    starts on the ramp (:func:`~gaitopt.verify.trajectory.ramp_start`)."""
     from gaitopt.verify.controller import Gains
     from gaitopt.verify.simulate import HUMAN_DEGREE, HybridSimulator, Limits
+    from gaitopt.verify.trajectory import ramp_start, turned_gait
 
     gains = gains or Gains()
     limits = limits or Limits()
@@ -95,8 +100,15 @@ def regulate(model, library, profile, *, gains=None, reg: RegulationGains = Regu
     row_t = model.human_joints.index(torso)
     lo, hi = library.range
     v = float(np.clip(profile[0][0], lo, hi))
-    gait = library.at(v, clip=True)
-    x = np.array(gait.x_plus, float)
+    ramp = any(abs(model.slope - g.slope) > 1e-12 for g in library.gaits)
+
+    def pick(speed):
+        g = library.at(speed, clip=True)
+        return turned_gait(model, g, model.slope) if ramp else g
+
+    flat = library.at(v, clip=True)
+    gait = pick(v)
+    x = ramp_start(model, gait, flat) if ramp else np.array(gait.x_plus, float)
     qT_d = 0.0
     res = RegulationResult()
     desired_seq = [vd for vd, k in profile for _ in range(k)]
@@ -131,7 +143,7 @@ def regulate(model, library, profile, *, gains=None, reg: RegulationGains = Regu
         dv = float(np.clip(reg.K_v * qT_a, -reg.dv_max, reg.dv_max))
         v = float(np.clip(y1 + dv, lo, hi))
         qT_d = float(np.clip(reg.K_t * (v_hd - y1), -reg.qT_max, reg.qT_max))
-        gait = library.at(v, clip=True)
+        gait = pick(v)
         x = run.x_plus[0]
     return res
 

@@ -8,7 +8,8 @@ of integrating nonsense, when the walker falls or leaves the domain of admissibi
 height, normal force below zero, friction cone violated, phase variable outside
 [-margin, 1 + margin], a joint beyond its limits (named), a flat stance foot's centre of pressure
 off its sole, a point of the striking foot's sole other than the guard point (a toe) below the
-ground, a domain that does not reach its guard within a time limit, or a step far shorter than
+ground, the guard point itself sinking below the ground (a trailing foot that does not lift off
+after the impact: its guard starts at zero and never crosses it), a domain that does not reach its guard within a time limit, or a step far shorter than
 the gait's (a stumble); a domain that starts outside these limits fails at once. Everything is
 deterministic.
 
@@ -72,7 +73,10 @@ _REASONS = ("", "hip below the minimum height (fall)", "normal force below zero"
             "phase variable above its range", "joint limit exceeded",
             "the swing foot's sole met the ground away from the guard point (a touchdown the "
             "model's domain sequence does not include)",
-            "centre of pressure outside the stance sole (the foot would tip)")
+            "centre of pressure outside the stance sole (the foot would tip)",
+            "the swing foot's guard point went below the ground: a trailing foot that does not "
+            "lift off after the impact (a double support the model's domain sequence does not "
+            "include), or a start state with the swing foot in the ground")
 _BUILT: dict = {}   # closed-loop functions and integrators, shared by gaits of one library
 HUMAN_DEGREE = 3    # Bézier degree of the human posture outputs
 ORBIT_DEGREE = 12   # Bézier degree of the decentralised controller's orbit fits (measured on
@@ -191,6 +195,10 @@ class HybridSimulator:
             sole_h = (ca.mmin(ca.vertcat(*[ca.dot(nvec, P_all[:, model.point_names.index(p)])
                                            for p in sole])) + limits.sole_tolerance
                       if sole else ca.DM(1.0))
+            # the guard point below the ground: a guard that starts at zero (the trailing foot
+            # after an impact) and goes down never crosses it, so its depth is watched apart
+            sink = (ca.dot(nvec, P_all[:, model.point_names.index(d.guard.point)])
+                    + limits.sole_tolerance if d.guard.kind == "point_height" else ca.DM(1.0))
             events = ca.vertcat(
                 d.guard.of_force(q, lam),                                   # 0: guard
                 ca.dot(nvec, hip) - self.min_hip,                           # 1: hip height
@@ -200,7 +208,8 @@ class HybridSimulator:
                 1 + limits.phase_margin - s,                                # 5: phase high
                 ca.mmin(margins),                                           # 6: joint limits
                 sole_h,                                                     # 7: sole
-                cop)                                                        # 8: COP
+                cop,                                                        # 8: COP
+                sink)                                                       # 9: no lift-off
             funcs.append(ca.Function(f"sim_{d.name}", [x, par], [ca.vertcat(dq, ddq),
                                                                   events, u, lam, v]))
             qp, dqp = d.reset.function(q, dq)
@@ -308,7 +317,7 @@ class HybridSimulator:
             params = self.reanchored(x) if self.reanchor else self.params
             run = self.flow.step(x, params, t_max)
             for i, r in enumerate(run.domains):
-                res.segments.append(self._segment(i, t + r.t, r.x, record))
+                res.segments.append(self._segment(i, t + r.t, r.x, record, params[i]))
                 t = t + r.t_event
             if not run.ok:
                 i, k = run.failed_domain, run.event
@@ -331,12 +340,17 @@ class HybridSimulator:
 
     def reanchored(self, x: np.ndarray) -> list[np.ndarray]:
         """The flow parameters with the first domain's virtual constraints re-anchored at the
-        step's actual start state ``x`` (2 n_q,): beta_0 = theta(q+), and the first two Bézier
-        coefficients set so that y2 = 0 and dy2/dt = 0 there (alpha_0 = h0(q+), alpha_1 =
-        alpha_0 + (dh0/dq dq+) / (M ds/dt)); the rest of the gait's shape is kept. On the
-        periodic orbit this changes nothing (PHZD); off it (an early touchdown, a gait switch)
-        the step starts on the zero dynamics instead of with an output error (the hybrid
-        invariance correction of Morris & Grizzle, IEEE TAC 2009)."""
+        step's actual start state ``x`` (2 n_q,): the phase window moved to the hip's actual
+        position, beta = (theta(q+), theta(q+) + beta_1 - beta_0), so the step covers the
+        gait's hip travel from where it starts, and the first two Bézier coefficients set so
+        that y2 = 0 and dy2/dt = 0 there (alpha_0 = h0(q+), alpha_1 = alpha_0 + (dh0/dq dq+) /
+        (M ds/dt)); the rest of the gait's shape is kept. On the periodic orbit this changes
+        nothing (PHZD); off it (an early touchdown, a gait switch) the step starts on the zero
+        dynamics instead of with an output error (the hybrid invariance correction of Morris &
+        Grizzle, IEEE TAC 2009). Moving the window rather than shrinking it to [theta(q+),
+        beta_1] keeps the swing's pace after a short step: shrinking it packs the whole swing
+        into the hip travel left, which on a 5 deg ramp tips the stance foot onto its heel in
+        the second step (measured, README)."""
         d_traj, ctl = self.gait.domains[0], self.controllers[0]
         n = self.model.n_q
         q, dq = x[:n], x[n:]
@@ -346,11 +360,11 @@ class HybridSimulator:
         alpha = p[:na].reshape(n_y, M1, order="F").copy()
         b0, b1 = p[na], p[na + 1]
         theta = float(call(ctl.outs.theta, q))
-        span = b1 - theta
-        ds = float(call(ctl.outs.dtheta, q, dq)) / span if span > 0 else 0.0
+        span = b1 - b0
+        ds = float(call(ctl.outs.dtheta, q, dq)) / span
         if not ds > 0:
-            # the hip is already past the step's end, or not moving forward: there is no phase
-            # left to re-anchor over; the step runs as designed and its phase events report it
+            # the hip is not moving forward: the step runs as designed and its phase events
+            # report it
             return self.params
         h0 = np.atleast_1d(call(ctl.outs.h0, q)).astype(float)
         # dh0/dq dq: the output rate with a zero Bézier (y2 = h0 - 0)
@@ -358,7 +372,7 @@ class HybridSimulator:
         alpha[:, 0] = h0
         alpha[:, 1] = h0 + dh0 / ((M1 - 1) * ds)
         p[:na] = alpha.reshape(-1, order="F")
-        p[na] = theta
+        p[na], p[na + 1] = theta, theta + span
         return [p] + list(self.params[1:])
 
     def _end_step(self, res, x_end, x_new, T) -> bool:
@@ -390,11 +404,13 @@ class HybridSimulator:
         return (f": {m.coordinates[nb + j]} = {np.rad2deg(q[j]):.1f} deg, limits "
                 f"[{np.rad2deg(lim[j, 0]):.0f}, {np.rad2deg(lim[j, 1]):.0f}] deg")
 
-    def _segment(self, i, t, X, record) -> DomainSegment:
+    def _segment(self, i, t, X, record, params) -> DomainSegment:
+        """The segment of domain ``i``; its torques and forces from the flow parameters the
+        step ran with (``params``: re-anchored or the gait's)."""
         N = X.shape[1]
         if record and N:
             U, L, V = (np.asarray(o).reshape(-1, N)
-                       for o in self._outputs[i].map(N)(X, self.params[i]))
+                       for o in self._outputs[i].map(N)(X, params))
         else:
             U = np.zeros((self.model.n_u, N))
             L = np.zeros((self.model.hybrid[i].contact.n_c, N))

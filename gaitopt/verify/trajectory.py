@@ -307,45 +307,60 @@ def _save(fig, stem: Path, what: str) -> Path:
     return p
 
 
-def on_ramp(model_data: dict, gait, slope: float, source=None):
-    """The model on a ground of ``slope`` rad (positive uphill) and the gait with its foot-angle
-    outputs turned by the slope (the exoskeleton senses the slope and keeps the swing foot
-    parallel to the ground, Sec. VI-D of the HZD exoskeleton paper); the other outputs are
-    unchanged (designed for flat ground). Returns (model, gait, x0): x0 (2 n_q,) is the start
-    state on the turned gait's zero dynamics: the stance contact held on the ramp at the origin,
-    y2 = 0, the human joints at the gait's posture and the phase s = 0 (n_q equations for n_q
-    coordinates, Newton from the flat start state), then dy2/dt = 0, the contact's velocity zero
-    and the gait's start phase rate (linear in dq)."""
+def ramp_model(model_data: dict, slope: float, source=None):
+    """The model of ``model_data`` (the parsed model YAML) on a ground of ``slope`` rad
+    (positive uphill in +x)."""
     import copy
 
-    import casadi as ca
-
     from gaitopt.model import build_model, parse_model_spec
-    from gaitopt.verify.controller import DomainController
 
     data = copy.deepcopy(model_data)
     data["ground_slope"] = {"value": float(slope), "unit": "rad",
                             "source": "assumed: the ramp of a gaitopt simulate run"}
-    model = build_model(parse_model_spec(data, source))
+    return build_model(parse_model_spec(data, source))
+
+
+def turned_gait(model, gait, slope: float):
+    """A copy of ``gait`` (designed for a ground of slope ``gait.slope``, usually flat) for a
+    ground of ``slope`` rad: its foot-angle outputs (``<foot>.angle``, world-frame pitch in rad)
+    turned by ``slope - gait.slope``, so the exoskeleton, sensing the slope, keeps the swing foot
+    parallel to the ground — the only change of Sec. VI-D of the HZD exoskeleton paper; the other
+    outputs are unchanged."""
+    import copy
+
     g = copy.deepcopy(gait)
+    turn = float(slope) - float(gait.slope)
     g.slope = float(slope)
     feet = {c.angle_link for c in model.contacts.values() if c.angle_link}
     for d in g.domains:
         for j, name in enumerate(d.outputs):
             if name.endswith(".angle") and name[:-6] in feet:
-                d.alpha[j] = d.alpha[j] + slope
+                d.alpha[j] = d.alpha[j] + turn
+    return g
+
+
+def ramp_start(model, turned, flat) -> np.ndarray:
+    """The start state (2 n_q,) of the ``turned`` gait (:func:`turned_gait`) on ``model``'s
+    ramp: the stance contact held on the ramp at the origin, y2 = 0, the human joints at the
+    gait's posture and the phase s = 0 (n_q equations for n_q coordinates, Newton from the
+    ``flat`` gait's start state), then dy2/dt = 0, the contact's velocity zero and the flat
+    gait's start phase rate (linear in dq)."""
+    import casadi as ca
+
+    from gaitopt.verify.controller import DomainController
+
     n = model.n_q
-    d0, dom = g.domains[0], model.hybrid[0]
+    d0, dom = turned.domains[0], model.hybrid[0]
     c = dom.contact
     ctl = DomainController(model, dom, d0.outputs, d0.alpha.shape[1] - 1, d0.velocity_output,
                            d0.phase_point, d0.stance_point)
     outs = ctl.outs
     hum = [model.coordinates.index(j) for j in model.human_joints] if ctl.human_outputs else []
-    x_flat = np.array(gait.x_plus, float)
+    x_flat = np.array(flat.x_plus, float)
     # the contact's targets on the ramp: the stance point at the origin, a foot angle = slope
     a_ref = np.atleast_1d(call(c.constraint, x_flat[:n])).astype(float)
     for i, row in enumerate(c.row_names):
-        a_ref[i] = slope if row.endswith(".angle") else 0.0
+        a_ref[i] = model.slope if row.endswith(".angle") else 0.0
     q = ca.SX.sym("q", n)
     dq = ca.SX.sym("dq", n)
     pos = ca.vertcat(outs.y2(q, d0.alpha, d0.beta), *[q[i] - x_flat[i] for i in hum],
@@ -370,4 +385,13 @@ def on_ramp(model_data: dict, gait, slope: float, source=None):
     V = ca.Function("V", [q, dq], [ca.jacobian(vel, dq), ca.substitute(vel, dq, ca.DM.zeros(n))])
     Jv, v0 = (np.asarray(v, float) for v in V(qk, np.zeros(n)))
     dqk = np.linalg.solve(Jv, -v0.reshape(-1))
-    return model, g, np.concatenate([qk, dqk])
+    return np.concatenate([qk, dqk])
+
+
+def on_ramp(model_data: dict, gait, slope: float, source=None):
+    """(model, gait, x0): the model on a ground of ``slope`` rad (:func:`ramp_model`), ``gait``
+    with its foot-angle outputs turned by the slope (:func:`turned_gait`) and its start state on
+    the ramp (:func:`ramp_start`)."""
+    model = ramp_model(model_data, slope, source)
+    g = turned_gait(model, gait, slope)
+    return model, g, ramp_start(model, g, gait)

@@ -50,6 +50,22 @@ def test_a_fall_is_reported_as_a_fall(model, gait):
     assert r.reason, r.reason
 
 
+def test_a_start_with_the_swing_foot_in_the_ground_is_reported(model, gait):
+    """The swing leg hangs from the torso: a torso perturbation of 0.05 rad puts the swing foot
+    ~1 cm into the ground. The run stops at once with that reason instead of walking through
+    the floor (before the depth was an event, the README's own example did)."""
+    from gaitopt.verify.trajectory import parse_perturbation, project_to_contact
+
+    x = np.asarray(gait.x_plus, float)
+    x0 = project_to_contact(model, model.hybrid[0], x + parse_perturbation(
+        model, "q.torso_pitch=0.05"), x)
+    assert np.asarray(model.point_position("swing_foot")(x0[:model.n_q])).reshape(-1)[1] < -5e-3
+    r = HybridSimulator(model, gait).run(x0, steps=1)
+    assert r.fell and r.completed_steps == 0
+    assert "guard point went below the ground" in r.reason, r.reason
+    assert r.segments[-1].t[-1] == 0.0
+
+
 def test_poincare_map_of_the_gait(model, gait):
     """One dominant eigenvalue (the zero dynamics) inside the unit circle; with fast output
     gains the transverse eigenvalues are ~exp(-eps T) ~ 0; the fixed point is found."""
@@ -178,7 +194,7 @@ def test_generate_verify_and_simulate_cli(tmp_path, capsys):
     # a stem's own dots are kept (a speed in the name), not taken for a suffix
     stem = tmp_path / "sim_v0.500"
     rc = main(["simulate", str(out), "--speed", "0.5", "--steps", "2", "--perturb",
-               "q.torso_pitch=0.03,dq.stance_hip=-0.2", "-o", str(stem)])
+               "q.torso_pitch=-0.03,dq.stance_hip=0.2", "-o", str(stem)])
     text = capsys.readouterr().out
     assert rc == 0, text
     with h5py.File(tmp_path / "sim_v0.500.h5") as f:

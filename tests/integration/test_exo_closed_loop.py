@@ -193,22 +193,71 @@ def test_library_gaits_keep_the_whole_swing_sole_above_the_ground(setup):
         assert min(toe) > -1e-6, g.speed_target
 
 
-def test_ramp_walk_is_reported_where_it_fails(setup):
-    """Sec. VI-D: the flat-ground 0.20 m/s gait on a 5 deg up-slope, the swing foot turned
-    parallel to the ramp. The swing foot meets the rising ramp early (s ~ 0.87), the next step
-    starts far off the zero dynamics and within three steps the toe strikes first; with the
-    outputs re-anchored at each step's start the centre of pressure leaves the heel in the
-    second step. Both are reported as failures with their reasons (measured, not yet walked)."""
+def _on_ramp(lib, speed, slope):
     from gaitopt.config import parse_yaml
     from gaitopt.verify.trajectory import on_ramp
 
+    return on_ramp(parse_yaml(lib.model_yaml, "lib"), GaitLibrary(lib.gaits).at(speed), slope)
+
+
+def test_ramp_walk_without_re_anchoring_is_reported_where_it_fails(setup):
+    """Sec. VI-D: the flat-ground 0.20 m/s gait on a 5 deg up-slope, the swing foot turned
+    parallel to the ramp. The swing foot meets the rising ramp early (s ~ 0.86); the next step
+    starts far off the zero dynamics and its toe strikes first: reported, with the reason."""
     _, lib, limits = setup
-    model, g, x0 = on_ramp(parse_yaml(lib.model_yaml, "lib"), GaitLibrary(lib.gaits).at(0.2),
-                           np.deg2rad(5.0))
+    model, g, x0 = _on_ramp(lib, 0.2, np.deg2rad(5.0))
     plain = HybridSimulator(model, g, Gains(eps=10.0), limits, compiled=False).run(x0, steps=4)
     assert plain.fell and 1 <= plain.completed_steps < 4
     assert "sole met the ground" in plain.reason
-    assert plain.step_times[0] < 0.95 * g.step_duration        # the early touchdown
+    assert plain.step_times[0] < 0.9 * g.step_duration        # the early touchdown
+
+
+@pytest.mark.parametrize("decentralized", [False, True], ids=["centralised", "decentralised"])
+def test_the_flat_ground_library_walks_up_a_5_degree_ramp(setup, decentralized):
+    """Sec. VI-D with re-anchored outputs (each step's phase window moved to where the hip
+    starts, y2 = dy2 = 0 there): six steps up the ramp at the 0.20 m/s gait. The walk climbs
+    along the ramp, settles on shorter, quicker steps than the gait's (the swing foot meets the
+    ramp early), keeps the centre of pressure on the sole, inside the friction cone and below
+    the 200 N m torque limit, and the trailing foot leaves the ground within 2 mm."""
+    from gaitopt.verify.regulate import _admissibility
+    from gaitopt.verify.trajectory import world_track
+
+    _, lib, limits = setup
+    slope = np.deg2rad(5.0)
+    model, g, x0 = _on_ramp(lib, 0.2, slope)
+    r = HybridSimulator(model, g, Gains(eps=10.0), limits, compiled=False, reanchor=True,
+                        decentralized=decentralized).run(x0, steps=6)
+    assert not r.fell, r.reason
+    T = np.array(r.step_times)
+    assert np.all(T < 0.9 * g.step_duration)
+    assert T[-1] == pytest.approx(T[-2], rel=0.03)           # settling on its own cycle
+    tr = world_track(model, g, r)
+    assert np.all(tr.step_length > 0.08) and np.all(tr.step_length < g.step_length)
+    assert np.all(np.abs(tr.hip_speed - 0.2) < 0.05)
+    climb = tr.offsets[-1]                                   # the last stance heel, world frame
+    assert climb[1] == pytest.approx(np.tan(slope) * climb[0], rel=1e-6)
+    assert climb[0] > 0.4                                     # five steps of ~0.1 m
+    cop, fr = _admissibility(model, g, r.segments, limits.friction_coefficient)
+    assert cop > 0.02 and fr < 0.5
+    assert max(np.abs(s.u).max() for s in r.segments) < 200.0
+
+
+def test_speed_regulation_up_a_5_degree_ramp(setup):
+    """The user asks for 0.15 then 0.22 m/s on the 5 deg ramp (centralised, re-anchored): both
+    reached within 0.01 m/s with the centre of pressure on the sole and inside the cone."""
+    from gaitopt.verify.trajectory import ramp_model
+    from gaitopt.config import parse_yaml
+
+    _, lib, limits = setup
+    model = ramp_model(parse_yaml(lib.model_yaml, "lib"), np.deg2rad(5.0))
+    profile = [(0.15, 3), (0.22, 8)]
+    res = regulate(model, GaitLibrary(lib.gaits), profile, gains=Gains(eps=10.0),
+                   limits=limits, reanchor=True, compiled=False, keep_segments=False)
+    assert not res.fell, res.reason
+    assert res.steps[2].hip_velocity == pytest.approx(0.15, abs=0.01)
+    assert res.steps[-1].hip_velocity == pytest.approx(0.22, abs=0.01)
+    assert all(s.cop_margin > 0.01 for s in res.steps)
+    assert all(s.friction_ratio < 0.5 for s in res.steps)
 
 
 def test_exo8_gaits_with_friction_reserve_are_certified():

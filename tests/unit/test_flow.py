@@ -72,3 +72,25 @@ def test_a_non_guard_event_ends_the_run():
     # too slow to vault over the spoke on flat ground: it rolls back (omega crosses zero)
     run = flow.step(np.array([-0.3, 0.5]), [[0.0]], [10.0])
     assert not run.ok and run.event == 1
+
+
+@pytest.mark.parametrize("h0", [-3e-6, 0.0, 3e-6])
+def test_a_guard_starting_at_zero_counts_only_after_a_lift_off(h0):
+    """A foot of height h (x = (h, dh/dt), constant acceleration) whose guard h starts at zero
+    within the gaits' rounding: going up and coming down is a touchdown at the closed-form time
+    whatever the sign of the rounding; going down from the start is no touchdown but the
+    domain's own event 'below the ground' (h + 2 mm), at its closed-form time."""
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p", 1)
+    rhs = ca.Function("f", [x, p], [ca.vertcat(x[1], -2.0)])
+    ev = ca.Function("e", [x, p], [ca.vertcat(x[0], x[0] + 2e-3)])
+    reset = ca.Function("r", [x], [x])
+    flow = HybridFlow([FlowDomain("swing", rhs, ev, reset, ["touchdown", "in the ground"])],
+                      2, [1], h=1e-3)
+    up = flow.step(np.array([h0, 0.5]), [[0.0]], [5.0])
+    assert up.ok
+    t_up = (0.5 + np.sqrt(0.25 + 4 * h0)) / 2.0          # h0 + 0.5 t - t^2 = 0
+    assert up.domains[0].t_event == pytest.approx(t_up, abs=1e-9)
+    down = flow.step(np.array([h0, -0.1]), [[0.0]], [5.0])
+    assert not down.ok and down.event == 1
+    t_down = (-0.1 + np.sqrt(0.01 + 4 * (h0 + 2e-3))) / 2.0
+    assert down.domains[0].t_event == pytest.approx(t_down, abs=1e-9)

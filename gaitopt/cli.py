@@ -32,11 +32,27 @@ _REANCHOR_HELP = ("re-anchor the virtual constraints at every step's start (y2 =
                   "(2009)")
 _RAMP_HELP = ("walk the library's gaits on a ground of this slope (rad, positive uphill), the "
               "swing foot kept parallel to it (Sec. VI-D); use with --reanchor")
+_EXO_SEES_HELP = ("with --decentralized: the human joints the exoskeleton controller measures, "
+                  "comma-separated, or 'none' (default: torso_pitch, the one human state the "
+                  "paper lets it know)")
 _HUMAN_HELP = ("the human's own controller in the decentralised loop: pd (joint-level PD on the "
                "posture with the orbit's torques as feedforward; default) or io (input-output "
                "linearising with the exoskeleton assumed on the orbit)")
 _EPS_HELP = ("output gain eps (1/s); default: the output dynamics the gait was designed with "
              "(the run's gait.output_gain)")
+
+
+def _exo_sees(text, model):
+    """--exo-sees: None (the simulator's default), () for 'none', or the named human joints."""
+    if text is None:
+        return None
+    names = () if text.strip() == "none" else tuple(t.strip() for t in text.split(",")
+                                                       if t.strip())
+    bad = [c for c in names if c not in model.human_joints]
+    if bad:
+        raise ConfigError.single("--exo-sees", bad[0], "not a human joint of the model",
+                                 value=text, allowed=", ".join(model.human_joints) + " or none")
+    return names
 
 
 def _gain(eps, lib) -> float:
@@ -313,6 +329,7 @@ def cmd_simulate(args) -> int:
                                  allowed="a human-exoskeleton library such as exo_flatfoot")
     sim = HybridSimulator(model, gait, Gains(eps=args.eps), limits,
                           decentralized=args.decentralized, human_controller=args.human,
+                          exo_sees=_exo_sees(args.exo_sees, model),
                           reanchor=args.reanchor)
     dx = parse_perturbation(model, args.perturb)
     x0 = project_to_contact(model, model.hybrid[0], x_start + dx, x_start)
@@ -376,6 +393,7 @@ def cmd_regulate(args) -> int:
     res = regulate(model, glib, profile, gains=Gains(eps=args.eps),
                    limits=Limits(friction_coefficient=float(mu)),
                    decentralized=args.decentralized, human_controller=args.human,
+                   exo_sees=_exo_sees(args.exo_sees, model),
                    reanchor=args.reanchor, keep_segments=False)
     stem = _stem(args.output, f"{Path(args.file).stem}_regulate")
     h5 = write_regulation(_output(stem, ".h5"), res, {"library": str(args.file),
@@ -462,6 +480,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "controller of Sec. V (human-exoskeleton models)")
     sim.add_argument("--reanchor", action="store_true", help=_REANCHOR_HELP)
     sim.add_argument("--human", choices=("pd", "io"), default="pd", help=_HUMAN_HELP)
+    sim.add_argument("--exo-sees", help=_EXO_SEES_HELP)
     sim.set_defaults(func=cmd_simulate)
 
     reg = sub.add_parser("regulate", help="a user changing speed through torso lean "
@@ -474,6 +493,7 @@ def build_parser() -> argparse.ArgumentParser:
     reg.add_argument("--reanchor", action="store_true", help=_REANCHOR_HELP)
     reg.add_argument("--ground-slope", type=float, help=_RAMP_HELP)
     reg.add_argument("--human", choices=("pd", "io"), default="pd", help=_HUMAN_HELP)
+    reg.add_argument("--exo-sees", help=_EXO_SEES_HELP)
     reg.add_argument("--eps", type=float, default=None,
                      help=_EPS_HELP)
     reg.add_argument("-o", "--output", type=Path, help="file stem (default: "

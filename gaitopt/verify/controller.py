@@ -148,12 +148,16 @@ class DomainController:
         self._syms = dict(q=q, dq=dq, s=s_q, ds=ds_q, alpha=alpha, beta=beta, vd=vd,
                           alpha_h=alpha_h, k=kg)
 
-    def decentralised_loop(self, orbit_degree: int = 12, human: str = "pd") -> ca.Function:
+    def decentralised_loop(self, orbit_degree: int = 12, human: str = "pd",
+                           exo_sees: tuple[str, ...] = ()) -> ca.Function:
         """(q, dq, alpha, beta, v_d, alpha_h, k, orbit) -> (ddq, lam, u, v) of Sec. V. ``orbit``
         (n_q, 3 (D+1)) holds Bézier coefficients over the phase of the gait's q(s), dq/ds(s)
         (:func:`orbit_fit`) and, in its first n_h rows, the orbit's human torques v(s) (N m).
         The exoskeleton controller takes its Lie derivatives at [x_H^O(s); x_E; x_G] and applies
-        its own inputs u. The human applies v from ``human``: "io", the input-output linearising
+        its own inputs u; the human coordinates named in ``exo_sees`` (the torso pitch, which
+        the exoskeleton measures for speed regulation: "no knowledge of the true state of the
+        human, other than the torso angle", Sec. VII) enter its view as measured, angle and
+        rate, instead of on the orbit. The human applies v from ``human``: "io", the input-output linearising
         law of eq. (20) at [x_H; x_E^O(s); x_G]; or "pd" (default), a joint-level PD on its
         posture b(alpha_h, s), v = v^O(s) - M_HH (eps^2 e + 2 eps de/dt) with M_HH the human block
         of the mass matrix (the alternative the paper reports as giving similar results). Both
@@ -167,7 +171,13 @@ class DomainController:
         qo, dqo = bezier(op[:, :D + 1], s), bezier(op[:, D + 1:], s) * ds
         hum = np.zeros(n, bool)
         hum[self.human_index] = True
-        H = ca.DM(np.diag(hum.astype(float)))
+        unknown = [c for c in exo_sees if c not in m.human_joints]
+        if unknown:
+            raise ValueError(f"exo_sees {unknown}: not human joints of {m.name} "
+                             f"({', '.join(m.human_joints)})")
+        hidden = hum.copy()                   # the human states the exoskeleton does not see
+        hidden[[m.coordinates.index(c) for c in exo_sees]] = False
+        H = ca.DM(np.diag(hidden.astype(float)))
         E = ca.DM(np.eye(n)) - H
         # global (base) coordinates are shared: only joints are swapped
         nb = len(m.spec.base.coordinates)

@@ -78,6 +78,7 @@ def parse_profile(text: str) -> list[tuple[float, int]]:
 
 def regulate(model, library, profile, *, gains=None, reg: RegulationGains = RegulationGains(),
              limits=None, decentralized: bool = False, human_controller: str = "pd",
+             exo_sees: tuple[str, ...] | None = None,
              reanchor: bool = False, torso: str = "torso_pitch",
              keep_segments: bool = True, compiled: bool | None = None) -> RegulationResult:
     """Walk the speed ``profile`` [(v_H,d m/s, steps)] with library gaits chosen by eqs.
@@ -114,7 +115,8 @@ def regulate(model, library, profile, *, gains=None, reg: RegulationGains = Regu
     desired_seq = [vd for vd, k in profile for _ in range(k)]
     for v_hd in desired_seq:
         sim = HybridSimulator(model, gait, gains, limits, decentralized=decentralized,
-                              human_controller=human_controller, reanchor=reanchor,
+                              human_controller=human_controller, exo_sees=exo_sees,
+                              reanchor=reanchor,
                               compiled=compiled)
         qT0 = float(x[it])
         for i in range(len(gait.domains)):

@@ -81,6 +81,11 @@ _BUILT: dict = {}   # closed-loop functions and integrators, shared by gaits of 
 HUMAN_DEGREE = 3    # Bézier degree of the human posture outputs
 ORBIT_DEGREE = 12   # Bézier degree of the decentralised controller's orbit fits (measured on
 #                     exo_flatfoot: dq error 1e-3 rad/s at degree 8, 1e-5 at 12)
+# the human states the decentralised exoskeleton controller measures: the torso angle, which it
+# reads anyway for speed regulation (Sec. IV, VII). Hiding it too (exo_sees=()) makes the exo fight
+# the user's lean: decentralised regulation of 0.15 -> 0.30 m/s then tips the stance foot onto its
+# heel in the first lean step (measured, README)
+EXO_SEES = ("torso_pitch",)
 COMPILE_MAX_NQ = 7  # compiled=None compiles the flow for models up to this many coordinates
 
 
@@ -88,7 +93,9 @@ class HybridSimulator:
     """Closed loop of ``model`` walking ``gait`` (a :class:`~gaitopt.library.gait.Gait`).
 
     ``decentralized``: the controller of Sec. V, with the human's own controller
-    ``human_controller`` ("pd" or "io", see :meth:`DomainController.decentralised_loop`).
+    ``human_controller`` ("pd" or "io", see :meth:`DomainController.decentralised_loop`);
+    ``exo_sees``: the human joints the exoskeleton controller measures (default
+    ``EXO_SEES``, the torso pitch where the model has one; ``()`` hides every human state).
     ``reanchor``: re-anchor the first domain's virtual constraints at every step's start state
     (:meth:`reanchored`). ``gains.eps`` (1/s) is the output gain of eq. (24)."""
 
@@ -96,6 +103,7 @@ class HybridSimulator:
                  hip_point: str | None = None, integrator: str = "rk4",
                  step: float | None = None, compiled: bool | None = None,
                  decentralized: bool = False, human_controller: str = "pd",
+                 exo_sees: tuple[str, ...] | None = None,
                  reanchor: bool = False, rtol: float = 1e-10, atol: float = 1e-11):
         self.model = model
         self.gait = gait
@@ -112,6 +120,9 @@ class HybridSimulator:
         self.integrator = integrator
         self.decentralized = decentralized
         self.human_controller = human_controller
+        if exo_sees is None:
+            exo_sees = tuple(c for c in EXO_SEES if c in model.human_joints)
+        self.exo_sees = tuple(exo_sees)
         self.reanchor = reanchor
         if decentralized and (model.n_h == 0 or
                               not set(model.human_joints).isdisjoint(model.robot_joints)):
@@ -127,6 +138,7 @@ class HybridSimulator:
         h = step if step is not None else min(1e-3, 0.05 / max(gains.eps, 1.0))
         key = (model.hash, float(gait.slope), gains.u_max, limits, hip_point, integrator, h,
                bool(compiled), bool(decentralized), human_controller if decentralized else None,
+               self.exo_sees if decentralized else None,
                tuple((tuple(d.outputs), d.alpha.shape, d.velocity_output, d.phase_point,
                       d.stance_point) for d in gait.domains))
         if key not in _BUILT:
@@ -163,7 +175,8 @@ class HybridSimulator:
             n_p.append(par.numel())
             if self.decentralized:
                 orbit = ca.reshape(par[o + nah:], n, 3 * (ORBIT_DEGREE + 1))
-                loop = ctl.decentralised_loop(ORBIT_DEGREE, self.human_controller)
+                loop = ctl.decentralised_loop(ORBIT_DEGREE, self.human_controller,
+                                              self.exo_sees)
                 ddq, lam, u, v = loop(q, dq, alpha, beta, vd_sym, alpha_h, kg, orbit)
             else:
                 ddq, lam, u, v = ctl.closed_loop(q, dq, alpha, beta, vd_sym, alpha_h, kg)

@@ -31,8 +31,8 @@ def setup():
 def test_the_closed_loop_walks_the_library_gait(setup, decentralized, eps):
     """Centralised, and decentralised with the human's joint-level PD posture controller. The
     flow's events hold along the way: contact forces in the cone, the centre of pressure on the
-    sole, the swing sole above the ground (at eps = 20 the decentralised loop pushes the centre
-    of pressure off the toe: measured, and reported as a failure)."""
+    sole, the swing sole above the ground (the decentralised exoskeleton measures the user's torso;
+    with every human state hidden it pushed the centre of pressure off the toe at eps = 20)."""
     model, lib, limits = setup
     gait = lib.gaits[1]
     sim = HybridSimulator(model, gait, Gains(eps=eps), limits=limits, compiled=False,
@@ -76,18 +76,40 @@ def test_decentralised_loop_is_the_centralised_one_on_the_orbit(setup):
 
 
 def test_decentralised_controllers_see_only_their_own_states(setup):
-    """Perturb the human torso: the exoskeleton controller (which assumes the human on the
-    orbit) and the centralised one apply different exoskeleton torques at that state."""
+    """Perturb a human arm: the exoskeleton controller (which assumes the human's arms on the
+    orbit) and the centralised one apply different exoskeleton torques at that state. Perturb
+    the torso, which the exoskeleton measures (the one human state the paper lets it know):
+    its torques are the centralised ones; with every human state hidden they are not."""
     model, lib, limits = setup
     gait = lib.gaits[1]
-    x = np.array(gait.x_plus)
-    x[model.coordinates.index("torso_pitch")] += 0.05
-    outs = []
-    for dec in (False, True):
-        sim = HybridSimulator(model, gait, limits=limits, compiled=False, decentralized=dec)
-        u, lam, v = (np.asarray(o).reshape(-1) for o in sim._outputs[0](x, sim.params[0]))
-        outs.append((u, v))
-    assert np.max(np.abs(outs[0][0] - outs[1][0])) > 1e-3
+
+    def exo_torques(x, **kw):
+        sim = HybridSimulator(model, gait, limits=limits, compiled=False, **kw)
+        return np.asarray(sim._outputs[0](x, sim.params[0])[0]).reshape(-1)
+
+    for joint, seen in (("stance_arm_pitch", False), ("torso_pitch", True)):
+        x = np.array(gait.x_plus)
+        x[model.coordinates.index(joint)] += 0.05
+        u_c = exo_torques(x)
+        u_d = exo_torques(x, decentralized=True)
+        gap = np.max(np.abs(u_c - u_d))
+        assert (gap < 1e-3 * np.max(np.abs(u_c))) == seen, (joint, gap)
+        if seen:
+            assert np.max(np.abs(u_c - exo_torques(x, decentralized=True, exo_sees=()))) > 1e-3
+
+
+def test_decentralised_speed_regulation_walks_the_issue_profile(setup):
+    """The same profile with the decentralised controller (the exoskeleton sees its own states
+    and the user's torso angle): each speed reached, the COP on the sole, inside the cone."""
+    model, lib, limits = setup
+    profile = [(0.15, 5), (0.30, 10), (0.20, 10)]
+    res = regulate(model, GaitLibrary(lib.gaits), profile, gains=Gains(eps=10.0),
+                   limits=limits, decentralized=True, compiled=False, keep_segments=False)
+    assert not res.fell, res.reason
+    for last, (v, _) in zip((4, 14, 24), profile):
+        assert res.steps[last].hip_velocity == pytest.approx(v, abs=0.01)
+    assert all(s.cop_margin > 0 for s in res.steps)
+    assert all(s.friction_ratio < 1 for s in res.steps)
 
 
 def test_speed_regulation_walks_the_issue_profile(setup):

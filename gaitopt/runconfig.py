@@ -172,6 +172,11 @@ class Library(_Strict):
         "seed speed (same slope if it has one) instead of the task-space initial guess. For "
         "continuation across a changed problem, e.g. a friction reserve the cold seed cannot "
         "reach")
+    seed_stages: int = Field(
+        1, ge=1, le=20, description="with seed_from: the seed gait's values that lie outside "
+        "this run's variable bounds (a longer minimum domain duration, say) are brought inside "
+        "in this many solves, stage k moving each violated bound from the seed's value to the "
+        "run's by k/seed_stages, every stage starting from the last one's solution")
 
     @model_validator(mode="after")
     def _speeds(self) -> "Library":

@@ -165,13 +165,15 @@ class GaitSolver:
             self._g_fun = ca.Function("g", [d["x"], d["p"]], [d["g"]])
         return np.asarray(self._g_fun(x, params)).reshape(-1)
 
-    def solve(self, params, x0, lam_x0=None, lam_g0=None) -> SolveResult:
+    def solve(self, params, x0, lam_x0=None, lam_g0=None, bounds=None) -> SolveResult:
         """Solve at ``params`` = (v_target m/s, slope rad) from primal guess ``x0``; with
-        multipliers ``lam_x0``/``lam_g0`` the warm instance is used."""
+        multipliers ``lam_x0``/``lam_g0`` the warm instance is used. ``bounds``: (lbx, ubx)
+        (n_x,) each, in place of the layout's variable bounds (a staged seed)."""
         warm = lam_x0 is not None and lam_g0 is not None
         solver = self._instance(warm)
         params = np.asarray(params, float)
-        args = dict(x0=x0, p=params, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        lbx, ubx = bounds if bounds is not None else (self.lbx, self.ubx)
+        args = dict(x0=x0, p=params, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
         if warm:
             args.update(lam_x0=lam_x0, lam_g0=lam_g0)
         t0 = time.perf_counter()

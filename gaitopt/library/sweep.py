@@ -16,6 +16,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
+
 from gaitopt.collocation.problem import GaitProblem
 from gaitopt.collocation.seed import seed_guess
 from gaitopt.collocation.solve import GaitSolver
@@ -119,6 +121,34 @@ class LibraryBuilder:
             return gait
         return self._step(speed, slope, between, depth + 1)
 
+    def _staged(self, speed, slope, start: Gait, stages: int) -> Gait:
+        """Continuation on the variable bounds from ``start`` (another library's gait): the
+        values of ``start.x`` outside this NLP's bounds are brought inside in ``stages`` solves
+        (stage k of N: each violated bound at x_s + (bound - x_s) k/N), each from the previous
+        stage's primal solution; the last stage's bounds are the run's own, so it is left to
+        :meth:`_step` (solved, checked and retried like any seed). Returns the start for that
+        solve: ``start`` itself if it violates no bound, else the last intermediate stage's
+        solution (a failed stage is reported and its start returned)."""
+        lb, ub = self.solver.lbx, self.solver.ubx
+        xs = np.asarray(start.x, float)
+        low, high = xs < lb, xs > ub
+        if not (low.any() or high.any()):
+            return start
+        x = xs
+        for k in range(1, stages):
+            f = k / stages
+            lbk = np.where(low, xs + (lb - xs) * f, lb)
+            ubk = np.where(high, xs + (ub - xs) * f, ub)
+            res = self.solver.solve([speed, slope], x, bounds=(lbk, ubk))
+            self.progress(Event("retry", speed, slope, res.status.name, res.iterations,
+                                res.wall_time_s, res.succeeded, self._done, self._total,
+                                f"seed stage {k}/{stages}: bounds {f:.0%} of the way from "
+                                f"the seed_from gait to the run's"))
+            if not res.succeeded:
+                break
+            x = res.x
+        return Gait(**{**start.__dict__, "x": x, "lam_x": None, "lam_g": None})
+
     def chain(self, speeds: list[float], slope: float, start: Gait,
               callback: Callable | None = None) -> tuple[list[Gait], list[Failure]]:
         """Continuation from ``start`` through ``speeds`` (in order): an independent task."""
@@ -167,6 +197,8 @@ class LibraryBuilder:
                 if seeds:
                     start = min(seeds, key=lambda g: (abs(g.slope - slope),
                                                       abs(g.speed_target - seed_v)))
+                if seeds and lib.seed_stages > 1:
+                    start = self._staged(seed_v, slope, start, lib.seed_stages)
                 seed = self._step(seed_v, slope, start, 0)
                 callback(seed if seed.accepted else _failure(seed))
             self._done += 1

@@ -18,7 +18,8 @@ the fixed-step RK4 flow of :mod:`gaitopt.verify.flow` (h = min(1 ms, 0.05/eps)),
 variational equations for the Poincaré Jacobian, compiled to C when ``compiled`` (default: when a
 C compiler exists and the model has at most ``COMPILE_MAX_NQ`` coordinates); ``"rk45"`` — scipy's
 ``solve_ivp`` with its own event location at rtol 1e-10, the slow reference the RK4 flow is tested
-against (pre-impact states agree to 1e-8).
+against (pre-impact states agree to 1e-8); ``"radau"`` — scipy's implicit, stiff-capable Radau IIA
+(order 5) with the CasADi Jacobian of the closed loop, the same events, for high output gains.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from scipy.integrate import solve_ivp
 from gaitopt.numeric import call, to_numpy
 from gaitopt.verify.controller import (DomainController, Gains, bezier_fit, human_bezier,
                                        orbit_fit)
-from gaitopt.verify.flow import FlowDomain, HybridFlow
+from gaitopt.verify.flow import DomainIntegrator, FlowDomain, HybridFlow
 
 
 @dataclass
@@ -86,6 +87,7 @@ ORBIT_DEGREE = 12   # Bézier degree of the decentralised controller's orbit fit
 # the user's lean: decentralised regulation of 0.15 -> 0.30 m/s then tips the stance foot onto its
 # heel in the first lean step (measured, README)
 EXO_SEES = ("torso_pitch",)
+_SCIPY_METHOD = {"rk45": "RK45", "radau": "Radau"}
 COMPILE_MAX_NQ = 7  # compiled=None compiles the flow for models up to this many coordinates
 
 
@@ -110,6 +112,7 @@ class HybridSimulator:
         self.gains = gains
         self.limits = limits
         self.rtol, self.atol = rtol, atol
+        self._jacobians: dict = {}
         n = model.n_q
         q0 = np.zeros(n)
         P = to_numpy(model.points_position(q0)).reshape(2, -1)
@@ -234,8 +237,8 @@ class HybridSimulator:
         flow = None
         if integrator == "rk4":
             flow = HybridFlow(flow_domains, 2 * n, n_p, step, compiled=compiled)
-        elif integrator != "rk45":
-            raise ValueError(f"integrator must be 'rk4' or 'rk45', not {integrator!r}")
+        elif integrator not in _SCIPY_METHOD:
+            raise ValueError(f"integrator must be 'rk4', 'rk45' or 'radau', not {integrator!r}")
         return controllers, funcs, flow, [fd.outputs for fd in flow_domains]
 
     def gait_parameters(self, gait, i: int, alpha_h=None) -> np.ndarray:
@@ -288,16 +291,28 @@ class HybridSimulator:
         bad = [k for k in range(1, len(self._reasons)) if not e0[k] > 0]
         if bad:   # the domain starts outside its admissible set (as in the RK4 flow)
             return None, t0, self._reasons[bad[0]]
+        # a guard that starts at zero counts only after it has been above it (as in the flow)
+        armed = [not abs(e0[0]) <= DomainIntegrator.GUARD_ZERO]
         events = []
         for k in range(len(self._reasons)):
             def e(_t, x, k=k):
-                return float(np.atleast_1d(ev(x)[1])[k])
+                v = float(np.atleast_1d(ev(x)[1])[k])
+                if k == 0 and not armed[0]:
+                    armed[0] = v > DomainIntegrator.GUARD_ZERO
+                    return v if armed[0] else min(v, 0.0)
+                return v
             e.terminal = True
             e.direction = -1
             events.append(e)
         t_max = self._t_max(i)
-        sol = solve_ivp(rhs, (t0, t0 + t_max), x0, method="RK45", rtol=self.rtol,
-                        atol=self.atol, events=events, dense_output=False, max_step=t_max / 20)
+        kw = {}
+        if self.integrator == "radau":
+            if i not in self._jacobians:
+                self._jacobians[i] = f.factory(f"jac_{i}", ["i0", "i1"], ["jac:o0:i0"])
+            kw["jac"] = lambda _t, x: to_numpy(self._jacobians[i](x, p))
+        sol = solve_ivp(rhs, (t0, t0 + t_max), x0, method=_SCIPY_METHOD[self.integrator],
+                        rtol=self.rtol, atol=self.atol, events=events, dense_output=False,
+                        max_step=t_max / 20, **kw)
         us, lams = [], []
         for col in sol.y.T:
             _, _, u, lam, _v = ev(col)
@@ -318,7 +333,7 @@ class HybridSimulator:
             record: bool = True) -> SimulationResult:
         """Simulate ``steps`` steps from ``x_plus`` (default: the gait's own start state).
         ``record=False`` skips the torques and contact forces along the segments."""
-        if self.integrator == "rk45":
+        if self.integrator in _SCIPY_METHOD:
             return self._run_scipy(x_plus, steps)
         x = np.array(self.gait.x_plus if x_plus is None else x_plus, float)
         res = SimulationResult()
@@ -431,7 +446,8 @@ class HybridSimulator:
         return DomainSegment(self.gait.domains[i].name, t, X, U, L, V)
 
     def _run_scipy(self, x_plus, steps) -> SimulationResult:
-        """The reference path: scipy RK45 with its own event location (slow, for tests)."""
+        """The reference paths: scipy RK45 or Radau with its own event location (slow, for
+        tests)."""
         n = self.model.n_q
         x = np.array(self.gait.x_plus if x_plus is None else x_plus, float)
         res = SimulationResult()

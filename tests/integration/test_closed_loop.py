@@ -100,9 +100,12 @@ def test_variational_jacobian_agrees_with_finite_differences(model, gait):
     assert abs(np.max(np.abs(ev_fd)) - np.max(np.abs(np.linalg.eigvals(J)))) < 1e-6
 
 
-def test_rk4_flow_agrees_with_scipy_rk45(model, gait):
+@pytest.mark.parametrize("reference", ["rk45", "radau"])
+def test_rk4_flow_agrees_with_scipy(model, gait, reference):
+    """The fixed-step RK4 flow against scipy's explicit RK45 and its implicit (stiff) Radau,
+    each with its own event location."""
     a = HybridSimulator(model, gait).run(steps=1)
-    b = HybridSimulator(model, gait, integrator="rk45").run(steps=1)
+    b = HybridSimulator(model, gait, integrator=reference).run(steps=1)
     assert not a.fell and not b.fell
     assert np.max(np.abs(a.x_minus[0] - b.x_minus[0])) < 1e-7
     assert abs(a.step_times[0] - b.step_times[0]) < 1e-9

@@ -236,6 +236,25 @@ def test_exo8_seed_gait_solves_and_passes_the_check(tmp_path):
     assert [d.name for d in g.domains] == ["heel_contact", "flat_foot", "toe_contact"]
 
 
+def test_seed_stages_bring_a_seed_inside_tightened_bounds(small_library, tmp_path):
+    """library.seed_stages: a run whose minimum step duration the seed_from gait violates
+    (its 0.5 m/s gait lasts T; the run asks for T + 0.1 s at least) reaches the run's bounds
+    through intermediate solves whose violated bound moves from T by 1/3 and 2/3 of the way;
+    the gait is solved and accepted at the new bound."""
+    seed = next(g for g in small_library.sweep.gaits if abs(g.speed_target - 0.5) < 1e-9)
+    T = seed.domains[0].duration
+    events = []
+    res = generate_library(RUN, tmp_path / "staged.h5", progress=events.append, overrides=[
+        "library.speeds_mps=[0.5]", f"library.seed_from={small_library.path}",
+        "library.seed_stages=3",
+        f"gait.domains.single_support.duration_s={{min: {T + 0.1}, max: 3.0}}"])
+    (g,) = res.sweep.gaits
+    assert g.accepted and g.domains[0].duration == pytest.approx(T + 0.1, abs=1e-6)
+    stages = [e for e in events if e.message.startswith("seed stage")]
+    assert [e.message[:16] for e in stages] == ["seed stage 1/3: ", "seed stage 2/3: "]
+    assert all(e.accepted for e in stages)
+
+
 def test_seed_from_a_library_starts_the_seed_solve_there(small_library, tmp_path):
     """library.seed_from: the seed gait starts from a library's primal solution (continuation
     across a changed problem); a file of another model, or of another grid, is refused by key."""

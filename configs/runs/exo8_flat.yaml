@@ -1,0 +1,50 @@
+# exo8 with a real flat-foot phase: the gaits of exo8.yaml spend the 10 ms lower bound in flat
+# foot (cost-optimal: heel-to-toe walking, the flat phase only raises the torque cost). Here the
+# flat-foot domain lasts at least 0.1 s (a quarter of the 0.4 s step). A cold seed with that
+# bound stops at 500 iterations; seeded from the shipped exo8 library, whose gaits violate it,
+# the bound is approached in three stages (0.04, 0.07, 0.1 s; library.seed_stages). Closed-loop
+# gain 20 1/s: at 10 the 1.1 m/s gait is unstable. Generate exo8.yaml first.
+format: gaitopt-run/1
+name: exo8_flat
+model: ../models/exo8.yaml
+gait:
+  bezier_degree: 4
+  hip_point: hip
+  outputs: {positions: [theta_a, theta_k, theta_h, theta_sk, theta_sa]}
+  domains:
+    heel_contact: {n_intervals: 6, time_fraction: 0.15}
+    flat_foot:
+      n_intervals: 12
+      time_fraction: 0.55
+      duration_s: {min: 0.1, max: 0.6}
+      outputs: {positions: [theta_k, theta_h, theta_sk, theta_sa], velocity: true}
+    toe_contact: {n_intervals: 8, time_fraction: 0.30}
+  human_torque: zero
+  cost: torque_squared
+  step_duration_s: {min: 0.4, max: 1.0}
+  step_length_m: {min: 0.3, max: 0.9}
+  clearance: {point: swing_toe, domain: flat_foot, height_m: 0.02}
+  retraction: false
+  friction_coefficient: 0.8
+  output_gain: 20.0
+  min_normal_force_N: 20.0
+  zmp_margin_m: 0.01
+  # the flat-foot domain keeps the stance toe (held through the foot angle) at height >= 0 at
+  # every node (see exo8.yaml)
+  held_sole_heights: true
+transcription:
+  method: hermite_simpson
+library:
+  speeds_mps: [0.9, 1.0, 1.1]
+  seed_speed_mps: 1.0
+  seed_from: ../../gait_library/exo8.h5
+  seed_stages: 3
+checks:
+  # coarse per-domain grids, as in exo8.yaml: re-integration error accepted up to 1 % of each
+  # state component's range
+  dynamics_tol: 1.0e-2
+solver:
+  # as exo8.yaml: IPOPT's own row scaling and MUMPS' own order on unmerged expressions
+  nlp_scaling: gradient-based
+  pivot_order: auto
+  cse: false

@@ -27,9 +27,9 @@ class _Parser(argparse.ArgumentParser):
 
 # ------------------------------------------------------------------------------------- model
 
-_REANCHOR_HELP = ("re-anchor the virtual constraints at every step's start (y2 = dy2 = 0 there, "
-                  "beta_0 = theta(q+)): the hybrid invariance correction of Morris & Grizzle "
-                  "(2009)")
+_REANCHOR_HELP = ("re-anchor the virtual constraints at every step's start (the phase window "
+                  "moved to begin at the hip's position, y2 = dy2 = 0 there): the hybrid "
+                  "invariance correction of Morris & Grizzle (2009)")
 _RAMP_HELP = ("walk the library's gaits on a ground of this slope (rad, positive uphill), the "
               "swing foot kept parallel to it (Sec. VI-D); use with --reanchor")
 _EXO_SEES_HELP = ("with --decentralized: the human joints the exoskeleton controller measures, "

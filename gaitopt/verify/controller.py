@@ -157,11 +157,11 @@ class DomainController:
         its own inputs u; the human coordinates named in ``exo_sees`` (the torso pitch, which
         the exoskeleton measures for speed regulation: "no knowledge of the true state of the
         human, other than the torso angle", Sec. VII) enter its view as measured, angle and
-        rate, instead of on the orbit. The human applies v from ``human``: "io", the input-output linearising
-        law of eq. (20) at [x_H; x_E^O(s); x_G]; or "pd" (default), a joint-level PD on its
-        posture b(alpha_h, s), v = v^O(s) - M_HH (eps^2 e + 2 eps de/dt) with M_HH the human block
-        of the mass matrix (the alternative the paper reports as giving similar results). Both
-        use the measured phase s and its rate."""
+        rate, instead of on the orbit. The human applies v from ``human``: "io", the
+        input-output linearising law of eq. (20) at [x_H; x_E^O(s); x_G]; or "pd" (default), a
+        joint-level PD on its posture b(alpha_h, s), v = v^O(s) - M_HH (eps^2 e + 2 eps de/dt)
+        with M_HH the human block of the mass matrix (the alternative the paper reports as
+        giving similar results). Both use the measured phase s and its rate."""
         m = self.model
         n, nu = m.n_q, m.n_u
         S = self._syms

@@ -9,9 +9,9 @@ height, normal force below zero, friction cone violated, phase variable outside
 [-margin, 1 + margin], a joint beyond its limits (named), a flat stance foot's centre of pressure
 off its sole, a point of the striking foot's sole other than the guard point (a toe) below the
 ground, the guard point itself sinking below the ground (a trailing foot that does not lift off
-after the impact: its guard starts at zero and never crosses it), a domain that does not reach its guard within a time limit, or a step far shorter than
-the gait's (a stumble); a domain that starts outside these limits fails at once. Everything is
-deterministic.
+after the impact: its guard starts at zero and never crosses it), a domain that does not reach
+its guard within a time limit, or a step far shorter than the gait's (a stumble); a domain that
+starts outside these limits fails at once. Everything is deterministic.
 
 Integrators (measured on the rabbit gaits, ``benchmarks/bench_verify.py``): ``"rk4"`` (default) —
 the fixed-step RK4 flow of :mod:`gaitopt.verify.flow` (h = min(1 ms, 0.05/eps)), with its

@@ -187,6 +187,9 @@ class Library(_Strict):
             raise ValueError("speeds must be strictly increasing")
         if self.seed_speed_mps is not None and self.seed_speed_mps not in self.speeds_mps:
             raise ValueError("seed_speed_mps must be one of speeds_mps")
+        if self.seed_stages > 1 and self.seed_from is None:
+            raise ValueError(f"seed_stages = {self.seed_stages} needs seed_from (the library "
+                             "whose gait the stages start from)")
         return self
 
 

@@ -253,6 +253,8 @@ def test_seed_stages_bring_a_seed_inside_tightened_bounds(small_library, tmp_pat
     stages = [e for e in events if e.message.startswith("seed stage")]
     assert [e.message[:16] for e in stages] == ["seed stage 1/3: ", "seed stage 2/3: "]
     assert all(e.accepted for e in stages)
+    with pytest.raises(GaitoptError, match="seed_stages = 3 needs seed_from"):
+        generate_library(RUN, tmp_path / "x.h5", overrides=["library.seed_stages=3"])
 
 
 def test_seed_from_a_library_starts_the_seed_solve_there(small_library, tmp_path):

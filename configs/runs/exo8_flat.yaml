@@ -1,9 +1,11 @@
 # exo8 with a real flat-foot phase: the gaits of exo8.yaml spend the 10 ms lower bound in flat
 # foot (cost-optimal: heel-to-toe walking, the flat phase only raises the torque cost). Here the
-# flat-foot domain lasts at least 0.1 s (a quarter of the 0.4 s step). A cold seed with that
-# bound stops at 500 iterations; seeded from the shipped exo8 library, whose gaits violate it,
-# the bound is approached in three stages (0.04, 0.07, 0.1 s; library.seed_stages). Closed-loop
-# gain 20 1/s: at 10 the 1.1 m/s gait is unstable. Generate exo8.yaml first.
+# flat-foot domain lasts at least 0.1 s (a quarter of the 0.4 s step), with exo8_reserve.yaml's 5 %
+# of mu in reserve. A cold seed with that bound stops at 500 iterations; seeded from the shipped
+# exo8_reserve library, whose gaits violate it, the bound is approached in three stages (0.04,
+# 0.07, 0.1 s; library.seed_stages). Without the reserve the interpolated 1.05 m/s gait leaves the
+# friction cone at push-off; with it the library and interpolated gaits are certified at the
+# closed-loop gain 20 1/s. Generate exo8.yaml, then exo8_reserve.yaml first.
 format: gaitopt-run/1
 name: exo8_flat
 model: ../models/exo8.yaml
@@ -26,6 +28,7 @@ gait:
   clearance: {point: swing_toe, domain: flat_foot, height_m: 0.02}
   retraction: false
   friction_coefficient: 0.8
+  friction_margin: 0.05
   output_gain: 20.0
   min_normal_force_N: 20.0
   zmp_margin_m: 0.01
@@ -37,7 +40,7 @@ transcription:
 library:
   speeds_mps: [0.9, 1.0, 1.1]
   seed_speed_mps: 1.0
-  seed_from: ../../gait_library/exo8.h5
+  seed_from: ../../gait_library/exo8_reserve.h5
   seed_stages: 3
 checks:
   # coarse per-domain grids, as in exo8.yaml: re-integration error accepted up to 1 % of each

@@ -306,22 +306,23 @@ def test_exo8_gaits_with_friction_reserve_are_certified():
 
 def test_exo8_flat_gaits_have_a_flat_foot_phase_and_are_certified():
     """exo8_flat.yaml: the flat-foot domain lasts at least 0.1 s (exo8.yaml's cost-optimal gaits
-    spend its 10 ms lower bound there), reached from exo8.h5 through staged seed bounds. The
-    1.0 m/s gait is locally exponentially stable at the run's gain, 20 1/s."""
+    spend its 10 ms lower bound there), reached from exo8_reserve.h5 through staged seed bounds,
+    with 5 % of mu in reserve. The 1.0 m/s gait and the gait interpolated at 1.05 m/s are locally
+    exponentially stable at the run's gain, 20 1/s."""
     from gaitopt.verify.poincare import analyse
 
     model = load_model(ROOT / "configs" / "models" / "exo8.yaml")
     lib = read_library(ROOT / "gait_library" / "exo8_flat.h5")
     cfg = json.loads(lib.config_json)
-    assert cfg["library"]["seed_stages"] == 3
+    assert cfg["library"]["seed_stages"] == 3 and cfg["gait"]["friction_margin"] == 0.05
     assert [round(g.speed_target, 3) for g in lib.gaits] == [0.9, 1.0, 1.1]
     for g in lib.gaits:
         assert g.accepted
         flat = next(d for d in g.domains if d.name == "flat_foot")
         assert flat.duration >= 0.1 - 1e-6
-    g = lib.gaits[1]
     limits = Limits(friction_coefficient=float(cfg["gait"]["friction_coefficient"]))
-    res = analyse(HybridSimulator(model, g, gains=Gains(eps=20.0), limits=limits,
-                                  compiled=False))
-    assert res.residual < 1e-8
-    assert res.stable and res.spectral_radius < 0.5
+    for g in (lib.gaits[1], GaitLibrary(lib.gaits).at(1.05)):
+        res = analyse(HybridSimulator(model, g, gains=Gains(eps=20.0), limits=limits,
+                                      compiled=False))
+        assert res.residual < 1e-8
+        assert res.stable and res.spectral_radius < 0.5

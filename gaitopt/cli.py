@@ -213,6 +213,18 @@ def cmd_library_show(args) -> int:
           f"{a.get('schema_version')}, gaitopt {a.get('gaitopt_version')}, created "
           f"{a.get('created_utc')}{'' if lib.complete else ', INCOMPLETE checkpoint'}")
     print(_summary_table(lib.gaits, lib.failures))
+    ver = lib.verification
+    if ver:
+        print(f"closed-loop certificate (eps = {float(ver['eps']):g} 1/s, "
+              f"{ver.get('jacobian', '')} Jacobian, {int(ver.get('steps', 0))} steps walked "
+              "first):")
+        keys = sorted((k for k in ver if k.isdigit()), key=int)
+        print(_certificate_table([(float(ver[k]["speed_mps"]), bool(ver[k]["interpolated"]),
+                                   float(ver[k]["fixed_point_residual"]),
+                                   float(ver[k]["spectral_radius"]), bool(ver[k]["stable"]),
+                                   str(ver[k]["reason"])) for k in keys]))
+    else:
+        print("no closed-loop certificate (gaitopt verify writes one)")
     return EXIT_OK
 
 
@@ -261,6 +273,15 @@ def cmd_verify(args) -> int:
     return _verify(args.file, speeds, args.steps, args.eps, args.jacobian)
 
 
+def _certificate_table(rows) -> str:
+    """rows of (speed m/s, interpolated, fixed-point residual, spectral radius, stable, reason)."""
+    out = [f"{'speed m/s':>9} {'interp':>6} {'fixed-pt res':>12} {'rho':>8}  stable"]
+    for v, interp, res, rho, stable, reason in rows:
+        out.append(f"{v:9.3f} {('yes' if interp else 'no'):>6} {res:12.2e} {rho:8.4f}  "
+                   f"{'yes' if stable else 'NO ' + reason}")
+    return "\n".join(out)
+
+
 def _verify(path, speeds, steps, eps, jacobian="variational") -> int:
     """Certify a library file (table on stdout, eigenvalue plot next to it)."""
     import time
@@ -282,11 +303,8 @@ def _verify(path, speeds, steps, eps, jacobian="variational") -> int:
 
     certs = verify_library(path, speeds=speeds, steps=steps, gains=Gains(eps=eps),
                            progress=progress, jacobian=jacobian)
-    print(f"{'speed m/s':>9} {'interp':>6} {'fixed-pt res':>12} {'rho':>8}  stable")
-    for c in certs:
-        print(f"{c.speed:9.3f} {('yes' if c.interpolated else 'no'):>6} "
-              f"{c.fixed_point_residual:12.2e} {c.spectral_radius:8.4f}  "
-              f"{'yes' if c.stable else 'NO ' + c.reason}")
+    print(_certificate_table([(c.speed, c.interpolated, c.fixed_point_residual,
+                               c.spectral_radius, c.stable, c.reason) for c in certs]))
     png = plot_eigenvalues(certs, Path(path).with_name(Path(path).stem + "_eigenvalues.png"))
     print(f"wrote the certificate into {path} and {png} ({time.perf_counter() - t0:.2f} s)")
     return EXIT_OK if all(c.stable for c in certs) else EXIT_FAILED

@@ -178,6 +178,13 @@ def test_verify_cli_writes_the_certificate_and_keeps_the_gaits(tmp_path, capsys)
     assert bool(ver["2"]["interpolated"]) and ver["2"]["spectral_radius"] < 1.0
     assert (tmp_path / "two_eigenvalues.png").exists()
     assert "0.475" in text
+    # `library show` lists the certificate with the gaits: one row per certified speed
+    assert main(["library", "show", str(out)]) == 0
+    shown = capsys.readouterr().out
+    assert "closed-loop certificate (eps = " in shown
+    rows = [ln.split() for ln in shown.splitlines()[-3:]]
+    assert [r[0] for r in rows] == ["0.450", "0.500", "0.475"]
+    assert [r[1] for r in rows] == ["no", "no", "yes"] and all(r[-1] == "yes" for r in rows)
 
 
 def test_generate_verify_and_simulate_cli(tmp_path, capsys):

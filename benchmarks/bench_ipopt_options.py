@@ -1,14 +1,15 @@
 """IPOPT options on the rabbit library problem, against gaitopt's defaults in the same run.
 
 Run:  python benchmarks/bench_ipopt_options.py [--speeds 0.15,0.35,0.55,0.75,0.95]
-          [--option '{"ipopt.mumps_pivtol": 1e-8}' ...]
+          [--option '{"ipopt.mumps_pivtol": 1e-8}' ...] [--set transcription.dynamics=explicit ...]
 
 Cold solves (each from the initial guess) of configs/runs/rabbit.yaml at the given speeds, first
 with the run's solver settings, then with each ``--option`` (a JSON object of nlpsol options merged
 into the cold instance's) — by default the candidates measured for the README: MUMPS pivot
 tolerances, the adaptive barrier update, a limited-memory Hessian and the SPRAL linear solver.
-Printed per variant: iterations and wall time per speed, the median, and its ratio to the
-defaults' median. Every solve must reach the same optimum (objective to 1e-6); a variant that does
+``--set key=value`` variants change the run file instead (e.g. the explicit-dynamics
+transcription); they also report the NLP and IPOPT build time. Printed per variant: iterations
+and wall time per speed, the median, and its ratio to the defaults' median. Every solve must reach the same optimum (objective to 1e-6); a variant that does
 not converge is printed with IPOPT's status.
 """
 
@@ -18,6 +19,7 @@ import argparse
 import json
 import statistics
 import sys
+import time
 from pathlib import Path
 
 import casadi as ca
@@ -37,38 +39,46 @@ CANDIDATES = [{"ipopt.mumps_pivtol": 1e-8}, {"ipopt.mumps_pivtol": 1e-4},
 
 
 def run_variant(model, cfg, speeds, extra: dict):
+    t0 = time.perf_counter()
     b = LibraryBuilder(model, cfg)
     s = b.solver
     s._base.update(extra)
     if "ipopt.hessian_approximation" in extra:
         # no exact Hessian to share with a warm instance: build the cold instance directly
         s._cold = ca.nlpsol("gait_cold", "ipopt", s._nlp_function, s._base)
+    s._instance(False)
+    build = time.perf_counter() - t0
     rows = []
     for v in speeds:
         g = b.solve(v, model.slope)
         st = g.solve_stats
         rows.append((v, st["iterations"], st["wall_time_s"], g.status, g.objective))
-    return rows
+    return rows, build
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--speeds", default="0.15,0.35,0.55,0.75,0.95")
     ap.add_argument("--option", action="append", help="JSON object of nlpsol options")
+    ap.add_argument("--set", action="append", default=[], help="run-file override variant")
     a = ap.parse_args()
     cfg = load_run_config(RUN)
     model = load_model(cfg.model_path(RUN))
     speeds = [float(v) for v in a.speeds.split(",")]
-    variants = [json.loads(o) for o in a.option] if a.option else CANDIDATES
-    base = run_variant(model, cfg, speeds, {})
+    variants = [(json.dumps(json.loads(o)), cfg, json.loads(o)) for o in a.option or []]
+    variants += [(f"--set {kv}", load_run_config(RUN, [kv]), {}) for kv in a.set]
+    if not variants:
+        variants = [(json.dumps(o), cfg, o) for o in CANDIDATES]
+    base, b_build = run_variant(model, cfg, speeds, {})
     t_base = statistics.median(r[2] for r in base)
-    print(f"defaults: iterations {[r[1] for r in base]}, median {t_base:.3f} s")
-    for extra in variants:
-        rows = run_variant(model, cfg, speeds, extra)
+    print(f"defaults: build {b_build:.2f} s, iterations {[r[1] for r in base]}, "
+          f"median {t_base:.3f} s")
+    for name, vcfg, extra in variants:
+        rows, build = run_variant(model, vcfg, speeds, extra)
         t = statistics.median(r[2] for r in rows)
         same = all(r[3] == "SUCCEEDED" and abs(r[4] - b[4]) <= 1e-6 * max(1.0, abs(b[4]))
                    for r, b in zip(rows, base))
-        print(f"{json.dumps(extra)}: iterations {[r[1] for r in rows]}, walls "
+        print(f"{name}: build {build:.2f} s, iterations {[r[1] for r in rows]}, walls "
               f"{[round(r[2], 2) for r in rows]} s, median {t:.3f} s = {t / t_base:.2f}x the "
               f"defaults; " + ("same optima" if same else
                                f"statuses {[r[3] for r in rows]}"))

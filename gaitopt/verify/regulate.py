@@ -104,11 +104,11 @@ def regulate(model, library, profile, *, gains=None, reg: RegulationGains = Regu
     ramp = any(abs(model.slope - g.slope) > 1e-12 for g in library.gaits)
 
     def pick(speed):
+        """(the library's gait at ``speed``, the gait walked: turned to the ramp if any)."""
         g = library.at(speed, clip=True)
-        return turned_gait(model, g, model.slope) if ramp else g
+        return g, (turned_gait(model, g, model.slope) if ramp else g)
 
-    flat = library.at(v, clip=True)
-    gait = pick(v)
+    flat, gait = pick(v)
     x = ramp_start(model, gait, flat) if ramp else np.array(gait.x_plus, float)
     qT_d = 0.0
     res = RegulationResult()
@@ -145,7 +145,7 @@ def regulate(model, library, profile, *, gains=None, reg: RegulationGains = Regu
         dv = float(np.clip(reg.K_v * qT_a, -reg.dv_max, reg.dv_max))
         v = float(np.clip(y1 + dv, lo, hi))
         qT_d = float(np.clip(reg.K_t * (v_hd - y1), -reg.qT_max, reg.qT_max))
-        gait = pick(v)
+        gait = pick(v)[1]
         x = run.x_plus[0]
     return res
 

@@ -316,7 +316,7 @@ def ramp_model(model_data: dict, slope: float, source=None):
 
     data = copy.deepcopy(model_data)
     data["ground_slope"] = {"value": float(slope), "unit": "rad",
-                            "source": "assumed: the ramp of a gaitopt simulate run"}
+                            "source": "assumed: the ramp of a gaitopt simulate/regulate run"}
     return build_model(parse_model_spec(data, source))
 
 

@@ -1,14 +1,15 @@
 """IPOPT options on the rabbit library problem, against gaitopt's defaults in the same run.
 
 Run:  python benchmarks/bench_ipopt_options.py [--speeds 0.15,0.35,0.55,0.75,0.95]
-          [--option '{"ipopt.mumps_pivtol": 1e-8}' ...] [--set transcription.dynamics=explicit ...]
+          [--option '{"ipopt.mumps_pivtol": 1e-8}' ...]
+          [--set 'transcription.dynamics=implicit;transcription.lifted_phase=false' ...]
 
 Cold solves (each from the initial guess) of configs/runs/rabbit.yaml at the given speeds, first
 with the run's solver settings, then with each ``--option`` (a JSON object of nlpsol options merged
 into the cold instance's) — by default the candidates measured for the README: MUMPS pivot
 tolerances, the adaptive barrier update, a limited-memory Hessian and the SPRAL linear solver.
-``--set key=value`` variants change the run file instead (e.g. the explicit-dynamics
-transcription); they also report the NLP and IPOPT build time. Printed per variant: iterations
+``--set key=value[;key=value...]`` variants change the run file instead (e.g. the implicit or
+explicit transcription); they also report the NLP and IPOPT build time. Printed per variant: iterations
 and wall time per speed, the median, and its ratio to the defaults' median. Every solve must reach the same optimum (objective to 1e-6); a variant that does
 not converge is printed with IPOPT's status.
 """
@@ -66,7 +67,7 @@ def main() -> None:
     model = load_model(cfg.model_path(RUN))
     speeds = [float(v) for v in a.speeds.split(",")]
     variants = [(json.dumps(json.loads(o)), cfg, json.loads(o)) for o in a.option or []]
-    variants += [(f"--set {kv}", load_run_config(RUN, [kv]), {}) for kv in a.set]
+    variants += [(f"--set {kv}", load_run_config(RUN, kv.split(";")), {}) for kv in a.set]
     if not variants:
         variants = [(json.dumps(o), cfg, o) for o in CANDIDATES]
     base, b_build = run_variant(model, cfg, speeds, {})
@@ -76,12 +77,18 @@ def main() -> None:
     for name, vcfg, extra in variants:
         rows, build = run_variant(model, vcfg, speeds, extra)
         t = statistics.median(r[2] for r in rows)
-        same = all(r[3] == "SUCCEEDED" and abs(r[4] - b[4]) <= 1e-6 * max(1.0, abs(b[4]))
-                   for r, b in zip(rows, base))
+        ok = all(r[3] == "SUCCEEDED" for r in rows)
+        rel = [abs(r[4] - b[4]) / max(1.0, abs(b[4])) for r, b in zip(rows, base)]
+        if not ok:
+            verdict = f"statuses {[r[3] for r in rows]}"
+        elif max(rel) <= 1e-6:
+            verdict = "same optima"
+        else:  # another transcription converges to its own discretisation's optimum
+            verdict = ("objectives " + ", ".join(f"{r[4]:.4g}" for r in rows) + " vs the "
+                       "defaults' " + ", ".join(f"{b[4]:.4g}" for b in base))
         print(f"{name}: build {build:.2f} s, iterations {[r[1] for r in rows]}, walls "
               f"{[round(r[2], 2) for r in rows]} s, median {t:.3f} s = {t / t_base:.2f}x the "
-              f"defaults; " + ("same optima" if same else
-                               f"statuses {[r[3] for r in rows]}"))
+              f"defaults; {verdict}")
 
 
 if __name__ == "__main__":

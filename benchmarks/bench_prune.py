@@ -37,7 +37,8 @@ def main() -> int:
     rows = []
     for prune in (False, True):
         nlp = GaitNLP(GaitProblem(model, cfg, path), cfg.transcription.method,
-                      cfg.transcription.dynamics, prune_fixed=prune)
+                      cfg.transcription.dynamics, prune_fixed=prune,
+                      lifted_phase=cfg.transcription.lifted_phase)
         solver = GaitSolver.from_config(nlp, cfg.solver, print_level=0)
         x0 = seed_guess(nlp, args.speed, 0.0)
         t0 = time.perf_counter()

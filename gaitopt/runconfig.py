@@ -121,7 +121,15 @@ class Gait(_Strict):
 class Transcription(_Strict):
     method: Literal["hermite_simpson", "trapezoid"] = "hermite_simpson"
     n_intervals: int = Field(25, ge=2, le=400)
-    dynamics: Literal["implicit", "explicit"] = "implicit"
+    dynamics: Literal["implicit", "explicit", "reduced"] = Field(
+        "implicit", description="implicit: q, dq, ddq and lam are node variables with "
+        "M ddq + h = B u + A^T lam and the holonomic rows as constraints; reduced: the same "
+        "without the base coordinates the domain's contact fixes (they follow from the contact "
+        "and an anchor per domain, so the holonomic rows hold by construction); explicit: ddq "
+        "and lam from a symbolic solve of the KKT system")
+    lifted_phase: bool = Field(False, description="the phase s and its first two time "
+                               "derivatives as node variables bound to theta(q, dq, ddq), so "
+                               "the Bezier coefficients meet only them in the output rows")
 
 
 class Solver(_Strict):

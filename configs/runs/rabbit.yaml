@@ -16,10 +16,17 @@ gait:
 transcription:
   method: hermite_simpson
   n_intervals: 25
-  dynamics: implicit
+  # base coordinates eliminated by the stance contact and the phase lifted: 2.4x faster cold
+  # solves than implicit on this problem (benchmarks/bench_ipopt_options.py); implicit is the
+  # schema default because the multi-domain exo8 seed does not converge in reduced form
+  dynamics: reduced
+  lifted_phase: true
 solver:
   max_iter: 500
   tol: 1.0e-8
+  # warm starts begin at a barrier of 1e-6 (the default 1e-4): the reduced sweep's warm steps take
+  # 76 instead of 91 iterations in all (1e-8: 69; a 1e-5 bound push instead stalls two of them)
+  mu_init_warm: 1.0e-6
 library:
   speeds_mps: [0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85, 0.95, 1.05]
   seed_speed_mps: 0.55

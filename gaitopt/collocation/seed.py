@@ -128,9 +128,8 @@ def seed_guess(nlp, speed: float, slope: float, n_keys: int = 6) -> np.ndarray:
             values[f"{tag}.u"] = np.array(U).T
         if f"{tag}.v" in lay:
             values[f"{tag}.v"] = np.array(V).T
-        if f"{tag}.ddq" in lay:
-            values[f"{tag}.ddq"] = DDQ
-            values[f"{tag}.lam"] = np.array(LAM).T
+        values[f"{tag}.ddq"] = DDQ
+        values[f"{tag}.lam"] = np.array(LAM).T
         outs = plan.outputs
         theta = np.array([float(call(outs.theta, Q[:, k])) for k in range(grid.n_nodes)])
         beta = np.array([theta[0], theta[-1]])
@@ -159,7 +158,7 @@ def seed_guess(nlp, speed: float, slope: float, n_keys: int = 6) -> np.ndarray:
         t0 += Td
     if "v_d" in lay:
         values["v_d"] = speed
-    return lay.pack(values)
+    return nlp.pack(values)
 
 
 def _stance_foot(model, contact) -> str | None:

@@ -71,19 +71,22 @@ class GaitNLP:
     """
 
     def __init__(self, problem: GaitProblem, method: str = "hermite_simpson",
-                 dynamics: str = "implicit", prune_fixed: bool = True):
+                 dynamics: str = "implicit", prune_fixed: bool = True,
+                 lifted_phase: bool = False):
         if method not in ("hermite_simpson", "trapezoid"):
             raise ValueError(f"unknown transcription {method!r}")
-        if dynamics not in ("implicit", "explicit"):
+        if dynamics not in ("implicit", "explicit", "reduced"):
             raise ValueError(f"unknown dynamics {dynamics!r}")
         self.problem = problem
         self.model = problem.model
         self.method = method
         self.dynamics = dynamics
+        self.lifted_phase = lifted_phase
         self.layout = Layout()
         self.constraints = Constraints()
         self.p = ca.SX.sym("p", 2)
         self.grids = [Grid(method, d.n_intervals) for d in problem.domains]
+        self._reductions: dict = {}
         self._build()
         # prune_fixed=False keeps the identically-zero rows (for benchmarks/bench_prune.py)
         self.n_pruned = self._prune_fixed() if prune_fixed else 0
@@ -150,15 +153,27 @@ class GaitNLP:
         cost = 0
         shift = ca.SX.zeros(2, 1)
         total_T = 0
-        starts, ends = [], []
+        starts, ends, impacts = [], [], []
         self._vars = []
         for plan, grid in zip(prob.domains, self.grids):
             d, outs, K, tag = plan.domain, plan.outputs, grid.n_nodes, f"d{plan.index}"
             c = d.contact
             T = lay.add(f"{tag}.T", 1, lb=plan.duration.min, ub=plan.duration.max,
                         guess=max(plan.duration.min, min(plan.duration.max, 0.5)))
-            Q = lay.add(f"{tag}.q", (n, K), lb=qlb, ub=qub)
-            DQ = lay.add(f"{tag}.dq", (n, K), lb=-dqb, ub=dqb)
+            ddqb = np.where(dqb > 0, 1000.0, 0.0)
+            red = self._reduction(c) if self.dynamics == "reduced" else None
+            if red is None:
+                Q = lay.add(f"{tag}.q", (n, K), lb=qlb, ub=qub)
+                DQ = lay.add(f"{tag}.dq", (n, K), lb=-dqb, ub=dqb)
+            else:
+                # reduced coordinates z: q without the base coordinates the contact fixes
+                rest = red["rest"]
+                Z = lay.add(f"{tag}.z", (rest.size, K), lb=qlb[rest], ub=qub[rest])
+                DZ = lay.add(f"{tag}.dz", (rest.size, K), lb=-dqb[rest], ub=dqb[rest])
+                DDZ = lay.add(f"{tag}.ddz", (rest.size, K), lb=-ddqb[rest], ub=ddqb[rest])
+                ANC = lay.add(f"{tag}.anchor", c.n_c, lb=-10.0, ub=10.0)
+                cols = [red["lift"](Z[:, k], ANC, DZ[:, k], DDZ[:, k]) for k in range(K)]
+                Q, DQ, DDQ = (ca.horzcat(*[col[i] for col in cols]) for i in range(3))
             U = lay.add(f"{tag}.u", (m.n_u, K), lb=-ub_u, ub=ub_u) if m.n_u else ca.SX(0, K)
             V = (lay.add(f"{tag}.v", (m.n_h, K), lb=-ub_v, ub=ub_v) if human_free
                  else ca.SX.zeros(m.n_h, K))
@@ -171,12 +186,13 @@ class GaitNLP:
                 if self.vd is None:
                     self.vd = lay.add("v_d", 1, lb=0.0, ub=5.0, guess=0.5)
                 VD = self.vd
+            A_f, dA_f = c.A, c.dA_dq
             if self.dynamics == "implicit":
-                ddqb = np.where(dqb > 0, 1000.0, 0.0)
                 DDQ = lay.add(f"{tag}.ddq", (n, K), lb=-ddqb, ub=ddqb)
                 LAM = lay.add(f"{tag}.lam", (c.n_c, K), lb=-1e5, ub=1e5)
+            elif red is not None:  # reduced: the contact holds by construction
+                LAM = lay.add(f"{tag}.lam", (c.n_c, K), lb=-1e5, ub=1e5)
             tau_all = B @ U + Bh @ V
-            A_f, dA_f = c.A, c.dA_dq
             if self.dynamics == "explicit":
                 ddq_cols, lam_cols = [], []
                 for k in range(K):
@@ -193,8 +209,12 @@ class GaitNLP:
                 LAM = ca.horzcat(*lam_cols)
             h = T / grid.n_intervals
             # (a) defects
-            X = ca.vertcat(Q, DQ)
-            Fx = ca.vertcat(DQ, DDQ)
+            if red is None:
+                X = ca.vertcat(Q, DQ)
+                Fx = ca.vertcat(DQ, DDQ)
+            else:
+                X = ca.vertcat(Z, DZ)
+                Fx = ca.vertcat(DZ, DDZ)
             if grid.method == "hermite_simpson":
                 for i in range(grid.n_intervals):
                     k0, km, k1 = 2 * i, 2 * i + 1, 2 * i + 2
@@ -207,6 +227,10 @@ class GaitNLP:
                     G.add(f"{tag}.defect[{i}]", X[:, i + 1] - X[:, i]
                           - h / 2 * (Fx[:, i] + Fx[:, i + 1]))
             # per node: dynamics, outputs, admissibility
+            # lifted phase: s, ds/dt, d2s/dt2 as node variables bound to theta(q) and its
+            # derivatives, so the Bezier coefficients meet only them in the output rows
+            PH = (lay.add(f"{tag}.phase", (3, K), lb=-100.0, ub=100.0)
+                  if self.lifted_phase else None)
             theta = outs.theta
             dtheta = outs.dtheta
             ddtheta = outs.ddtheta
@@ -220,12 +244,27 @@ class GaitNLP:
                     G.add(f"{tag}.dynamics[{k}]", m.inverse_dynamics(qk, dqk, ddqk)
                           - tau_all[:, k] - A_f(qk).T @ LAM[:, k])
                     G.add(f"{tag}.holonomic[{k}]", A_f(qk) @ ddqk + dA_f(qk, dqk))
+                elif red is not None:
+                    # the holonomic constraints hold by construction (q, dq, ddq are lifted)
+                    G.add(f"{tag}.dynamics[{k}]", m.inverse_dynamics(qk, dqk, ddqk)
+                          - tau_all[:, k] - A_f(qk).T @ LAM[:, k])
                 # (b) output dynamics eq. (24) at every node; (c) PHZD: y2 = dy2 = 0 at the start
+                if PH is not None:
+                    span = BETA[1] - BETA[0]
+                    G.add(f"{tag}.phase[{k}]", ca.vertcat(
+                        PH[0, k] * span - (theta(qk) - BETA[0]),
+                        PH[1, k] * span - dtheta(qk, dqk),
+                        PH[2, k] * span - ddtheta(qk, dqk, ddqk)))
+                    y2k, dy2k, ddy2k = outs.outputs_of_phase(qk, dqk, ddqk, ALPHA, PH[0, k],
+                                                             PH[1, k], PH[2, k])
+                else:
+                    y2k = outs.y2(qk, ALPHA, BETA)
+                    dy2k = outs.dy2(qk, dqk, ALPHA, BETA)
+                    ddy2k = ddy2(qk, dqk, ddqk, ALPHA, BETA)
                 if k == 0:
-                    G.add(f"{tag}.y2_start", outs.y2(qk, ALPHA, BETA))
-                    G.add(f"{tag}.dy2_start", outs.dy2(qk, dqk, ALPHA, BETA))
-                G.add(f"{tag}.y2_dynamics[{k}]", ddy2(qk, dqk, ddqk, ALPHA, BETA)
-                      + kd * outs.dy2(qk, dqk, ALPHA, BETA) + kp2 * outs.y2(qk, ALPHA, BETA))
+                    G.add(f"{tag}.y2_start", y2k)
+                    G.add(f"{tag}.dy2_start", dy2k)
+                G.add(f"{tag}.y2_dynamics[{k}]", ddy2k + kd * dy2k + kp2 * y2k)
                 if outs.y1 is not None:
                     y1 = outs.y1(qk, dqk, VD)
                     G.add(f"{tag}.y1_dynamics[{k}]", ddtheta(qk, dqk, ddqk)
@@ -298,7 +337,11 @@ class GaitNLP:
                     S[i, m.coordinates.index(name)] = 1.0
                 A_imp = ca.vertcat(ci.A(qe), ca.DM(S)) if nl else ci.A(qe)
                 G.add(f"{tag}.impact", m.mass_matrix(qe) @ (DQP - dqe) - A_imp.T @ IMP)
-                G.add(f"{tag}.impact_contact", ci.A(qe) @ DQP)
+                nxt = prob.domains[(plan.index + 1) % len(prob.domains)].domain.contact
+                if self.dynamics != "reduced" or self._reduction(nxt) is None:
+                    G.add(f"{tag}.impact_contact", ci.A(qe) @ DQP)
+                # else: the next domain's velocity continuity rows of its fixed coordinates
+                # say the same (its contact points are at rest after the impact)
                 dq_plus = DQP
             q_plus = qe
             if r.relabel:
@@ -306,14 +349,23 @@ class GaitNLP:
             if r.reframe is not None:
                 shift += point_fn(r.reframe)(q_plus)
                 q_plus, dq_plus = m.reframe(r.reframe)(q_plus, dq_plus)
-            starts.append(X[:, 0])
+            starts.append(ca.vertcat(Q[:, 0], DQ[:, 0]))
             ends.append(ca.vertcat(q_plus, dq_plus))
+            impacts.append(r.impact is not None)
             total_T += T
-            self._vars.append(dict(q=Q, dq=DQ))
+            self._vars.append(dict(q=Q, dq=DQ, ddq=DDQ, u=U, v=V, lam=LAM))
         # (d) continuity between domains and periodicity
         nd = len(prob.domains)
         for i in range(nd):
-            G.add(f"d{i}.reset_continuity", starts[(i + 1) % nd] - ends[i])
+            rows = np.arange(2 * n)
+            j = (i + 1) % nd
+            red = self._reduction(prob.domains[j].domain.contact) if self.dynamics == "reduced" \
+                else None
+            if red is not None and not impacts[i]:
+                # no impact: the previous contact already holds the next one's points at rest,
+                # so the velocity rows of the next domain's fixed coordinates are implied
+                rows = np.setdiff1d(rows, n + red["E"])
+            G.add(f"d{i}.reset_continuity", (starts[j] - ends[i])[rows.tolist()])
         # (j) speed, step length and duration, clearance; (k) retraction
         step = ca.dot(_ground_frame(0.0)[0], shift)
         G.add("speed", step - v_target * total_T)
@@ -338,6 +390,108 @@ class GaitNLP:
             cost = cost / (weight * ca.fmax(step, 1e-3))
         self.f = cost
         self.step_length_expr = step
+
+    def _reduction(self, c) -> dict:
+        """Reduced coordinates of contact mode ``c`` for ``dynamics="reduced"``.
+
+        Each contact row a_i(q) (a point's x or y in m, a link angle in rad) fixes one base
+        coordinate q_e with da_i/dq_e = 1 (x, y, pitch of the floating base), and a_i - q_e does
+        not depend on q_e, so q_e = anchor_i - (a_i(q) - q_e) is explicit (angles first, then
+        positions). The lift maps (z, anchor, dz, ddz) -> (q, dq, ddq) with dq = J dz and
+        ddq = J ddz + (dJ/dt) dz, J = dq/dz (n_q, n_q - n_c), so the holonomic constraints hold
+        at every node by construction; the anchor (n_c,) holds the contact's constant values.
+        Returns dict(E: fixed coordinate indices, rest: the others, lift: Function). Raises
+        ValueError when the model or contact does not admit it."""
+        if c.name in self._reductions:
+            return self._reductions[c.name]
+        m = self.model
+        if m.spec.base.type != "floating":
+            raise ValueError(f"transcription.dynamics 'reduced' needs a floating base; model "
+                             f"{m.name!r} has base type {m.spec.base.type!r} (use 'implicit')")
+        nb = len(m.spec.base.coordinates)
+        q, n = m.q, m.n_q
+        a = c._a
+        E: list[int] = []
+        for i in range(c.n_c):
+            cand = [j for j in range(nb) if j not in E
+                    and ca.jacobian(a[i], q[j]).is_one()]
+            if not cand:
+                raise ValueError(f"transcription.dynamics 'reduced': contact {c.name!r} row "
+                                 f"{c.row_names[i]!r} fixes no base coordinate with unit "
+                                 f"derivative (use 'implicit')")
+            E.append(cand[0])
+        E_arr = np.array(E, int)
+        rest = np.array([j for j in range(n) if j not in E], int)
+        zs, dzs, ddzs = (ca.SX.sym(nm, rest.size) for nm in ("z", "dz", "ddz"))
+        anc = ca.SX.sym("anchor", c.n_c)
+        qv: list = [None] * n
+        for i, j in enumerate(rest):
+            qv[j] = zs[i]
+        todo = list(range(c.n_c))
+        while todo:
+            unknown = [q[E[i]] for i in todo]
+            ready = [i for i in todo
+                     if all(ca.jacobian(a[i] - q[E[i]], u).is_zero() for u in unknown)]
+            if not ready:
+                raise ValueError(f"transcription.dynamics 'reduced': the rows of contact "
+                                 f"{c.name!r} cannot be solved for base coordinates one by one "
+                                 f"(use 'implicit')")
+            for i in ready:
+                known = ca.vertcat(*[v if v is not None else ca.SX(0) for v in qv])
+                qv[E[i]] = anc[i] - ca.substitute(a[i] - q[E[i]], q, known)
+                todo.remove(i)
+        qz = ca.vertcat(*qv)
+        J = ca.jacobian(qz, zs)
+        dqz = J @ dzs
+        ddqz = ca.jacobian(dqz, zs) @ dzs + J @ ddzs
+        lift = ca.Function(f"lift_{c.name}", [zs, anc, dzs, ddzs], [qz, dqz, ddqz])
+        out = dict(E=E_arr, rest=rest, lift=lift)
+        self._reductions[c.name] = out
+        return out
+
+    def pack(self, values: dict) -> np.ndarray:
+        """Primal vector from full-coordinate node values: ``"d<i>.q"``, ``"d<i>.dq"``,
+        ``"d<i>.ddq"`` (n_q, K) rad, m, rad/s, ...; ``"d<i>.u"``, ``"d<i>.v"`` (N*m),
+        ``"d<i>.lam"`` (n_c, K) and the other blocks by name. For reduced domains q, dq, ddq
+        become z, dz, ddz (their free rows) and the anchor a(q) at the first node; a lifted
+        phase is computed from q, dq, ddq and beta. Missing blocks take the layout's guess."""
+        vals = dict(values)
+        if self.dynamics == "reduced":
+            for plan in self.problem.domains:
+                tag = f"d{plan.index}"
+                red = self._reduction(plan.domain.contact)
+                for full, short in (("q", "z"), ("dq", "dz"), ("ddq", "ddz")):
+                    v = vals.pop(f"{tag}.{full}", None)
+                    if v is not None:
+                        vals[f"{tag}.{short}"] = np.asarray(v, float)[red["rest"]]
+                if f"{tag}.z" in vals and values.get(f"{tag}.q") is not None:
+                    q0 = np.asarray(values[f"{tag}.q"], float)[:, 0]
+                    vals[f"{tag}.anchor"] = np.asarray(
+                        plan.domain.contact.constraint(q0)).reshape(-1)
+        for plan in self.problem.domains:
+            tag = f"d{plan.index}"
+            if f"{tag}.phase" in self.layout and f"{tag}.phase" not in vals and all(
+                    values.get(f"{tag}.{b}") is not None for b in ("q", "dq", "ddq", "beta")):
+                q, dq, ddq = (np.asarray(values[f"{tag}.{b}"], float) for b in ("q", "dq", "ddq"))
+                beta = np.asarray(values[f"{tag}.beta"], float).reshape(-1)
+                o, span = plan.outputs, beta[1] - beta[0]
+                vals[f"{tag}.phase"] = np.array([
+                    [(float(o.theta(q[:, k])) - beta[0]) / span,
+                     float(o.dtheta(q[:, k], dq[:, k])) / span,
+                     float(o.ddtheta(q[:, k], dq[:, k], ddq[:, k])) / span]
+                    for k in range(q.shape[1])]).T
+        vals = {k: v for k, v in vals.items() if k in self.layout}
+        return self.layout.pack(vals)
+
+    def trajectory_function(self) -> ca.Function:
+        """Function (x, p) -> per domain q, dq, ddq (n_q, K), u (n_u, K), v (n_h, K) and lam
+        (n_c, K): the node values whichever variables carry them."""
+        if getattr(self, "_traj_fun", None) is None:
+            outs = []
+            for d in self._vars:
+                outs += [ca.SX(d[k]) for k in ("q", "dq", "ddq", "u", "v", "lam")]
+            self._traj_fun = ca.Function("trajectories", [self.layout.vector(), self.p], outs)
+        return self._traj_fun
 
     def _angle_implied(self, d, impact_contact) -> bool:
         """True when two points of the struck link are already on the ground at the guard (the
@@ -408,19 +562,23 @@ def unpack_gait(nlp: GaitNLP, result) -> "Gait":
 
     m = nlp.model
     blocks = nlp.layout.unpack(result.x)
+    traj = None
+    if nlp.dynamics != "explicit":
+        traj = [np.asarray(a, float).reshape(a.shape)
+                for a in nlp.trajectory_function()(result.x, result.params)]
     doms = []
     for plan, grid in zip(nlp.problem.domains, nlp.grids):
         tag = f"d{plan.index}"
         T = blocks[f"{tag}.T"].item()
         outs = plan.outputs
-        q, dq = blocks[f"{tag}.q"], blocks[f"{tag}.dq"]
         K = grid.n_nodes
-        u = blocks.get(f"{tag}.u", np.zeros((m.n_u, K)))
-        v = blocks.get(f"{tag}.v", np.zeros((m.n_h, K)))
         c = plan.domain.contact
-        if f"{tag}.ddq" in blocks:
-            ddq, lam = blocks[f"{tag}.ddq"], blocks[f"{tag}.lam"]
+        if traj is not None:
+            q, dq, ddq, u, v, lam = (traj[6 * plan.index + i].reshape(-1, K) for i in range(6))
         else:
+            q, dq = blocks[f"{tag}.q"], blocks[f"{tag}.dq"]
+            u = blocks.get(f"{tag}.u", np.zeros((m.n_u, K)))
+            v = blocks.get(f"{tag}.v", np.zeros((m.n_h, K)))
             tau = m.B @ u + m.B_human @ v
             sols = [call(c.kkt, q[:, k], dq[:, k], tau[:, k]) for k in range(K)]
             ddq = np.column_stack([s[0] for s in sols])

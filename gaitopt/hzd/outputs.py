@@ -92,6 +92,15 @@ class DomainOutputs:
                                 ["q", "dq", "ddq", "alpha", "beta"], ["ddy2"])
         self.ddtheta = ca.Function(f"ddtheta_{name}", [q, dq, ddq], [ddtheta],
                                    ["q", "dq", "ddq"], ["ddtheta"])
+        # the same outputs with the phase and its time derivatives as arguments (the NLP's
+        # lifted phase: s, ds/dt, d2s/dt2 are node variables, so alpha meets only them)
+        sv, sdv, sddv = ca.SX.sym("s"), ca.SX.sym("ds"), ca.SX.sym("dds")
+        y2l = h0 - bezier(alpha, sv)
+        dy2l = H0 @ dq - bezier_ds(alpha, sv) * sdv
+        ddy2l = H0 @ ddq - bezier_dds(alpha, sv) * sdv**2 - bezier_ds(alpha, sv) * sddv
+        self.outputs_of_phase = ca.Function(
+            f"y2_phase_{name}", [q, dq, ddq, alpha, sv, sdv, sddv], [y2l, dy2l, ddy2l],
+            ["q", "dq", "ddq", "alpha", "s", "ds", "dds"], ["y2", "dy2", "ddy2"])
         # desired outputs and their phase derivative, used by the controllers and plots
         sv = ca.SX.sym("s")
         self.desired = ca.Function(f"yd_{name}", [alpha, sv], [bezier(alpha, sv),

@@ -138,7 +138,7 @@ def _restore_warm_start(builder: LibraryBuilder, gaits) -> bool:
     nlp = builder.nlp
     for g in gaits:
         for plan, d in zip(nlp.problem.domains, g.domains):
-            if d.q.shape != nlp.layout[f"d{plan.index}.q"].shape or \
+            if d.q.shape != (nlp.model.n_q, nlp.grids[plan.index].n_nodes) or \
                     d.alpha.shape != nlp.layout[f"d{plan.index}.alpha"].shape:
                 return False
     for g in gaits:
@@ -150,10 +150,10 @@ def _restore_warm_start(builder: LibraryBuilder, gaits) -> bool:
             for name, val in ((f"{tag}.u", d.u), (f"{tag}.v", d.v), (f"{tag}.ddq", d.ddq),
                               (f"{tag}.lam", d.lam), (f"{tag}.dq_plus", d.dq_plus),
                               (f"{tag}.impulse", d.impulse)):
-                if name in nlp.layout and val is not None:
+                if val is not None:
                     values[name] = val
         if "v_d" in nlp.layout:
             values["v_d"] = g.v_d
-        g.x = nlp.layout.pack(values)
+        g.x = nlp.pack(values)
         g.lam_x = g.lam_g = None
     return True

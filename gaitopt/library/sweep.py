@@ -69,7 +69,7 @@ class LibraryBuilder:
         self.cfg = cfg
         self.problem = GaitProblem(model, cfg)
         tr = cfg.transcription
-        self.nlp = GaitNLP(self.problem, tr.method, tr.dynamics)
+        self.nlp = GaitNLP(self.problem, tr.method, tr.dynamics, lifted_phase=tr.lifted_phase)
         self.solver = GaitSolver.from_config(self.nlp, cfg.solver)
         self.checker = GaitChecker(model, CheckLimits.from_config(cfg), tr.method,
                                    self.problem.ground_points, self.problem.locked)

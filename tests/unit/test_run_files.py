@@ -23,7 +23,7 @@ def test_run_file_loads_and_builds(path):
     cfg = load_run_config(path)
     model = load_model(cfg.model_path(path))
     nlp = GaitNLP(GaitProblem(model, cfg, path), cfg.transcription.method,
-                  cfg.transcription.dynamics)
+                  cfg.transcription.dynamics, lifted_phase=cfg.transcription.lifted_phase)
     assert nlp.n_x > 0 and nlp.n_g > 0
 
 

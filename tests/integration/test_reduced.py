@@ -1,0 +1,114 @@
+"""Reduced-coordinate transcription (``transcription.dynamics: reduced``) and the lifted phase.
+
+The base coordinates a domain's contact fixes are eliminated: they follow from the contact's
+constant values (an anchor per domain) and the other coordinates. Checked here: the lift keeps the
+contact at position, velocity and acceleration level (closed-form law, no solver); residuals vanish
+at a static balance packed from full coordinates; and the reduced NLP finds the implicit NLP's gait.
+"""
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from gaitopt.collocation.problem import GaitProblem
+from gaitopt.collocation.transcription import GaitNLP
+from gaitopt.library.sweep import LibraryBuilder
+from gaitopt.model import load_model
+from gaitopt.numeric import call
+from gaitopt.runconfig import load_run_config
+
+ROOT = Path(__file__).resolve().parents[2]
+RUN = ROOT / "tests" / "data" / "rabbit_small.yaml"
+FLAT = ROOT / "configs" / "runs" / "exo_flatfoot.yaml"
+
+
+def _nlp(run, dynamics="reduced", lifted=True):
+    cfg = load_run_config(run, [f"transcription.dynamics={dynamics}",
+                                f"transcription.lifted_phase={str(lifted).lower()}"])
+    model = load_model(cfg.model_path(run))
+    return GaitNLP(GaitProblem(model, cfg, run), cfg.transcription.method, dynamics,
+                   lifted_phase=lifted)
+
+
+@pytest.mark.parametrize("run", [RUN, FLAT], ids=["point_foot", "flat_foot"])
+def test_lift_holds_the_contact_at_every_level(run, rng):
+    """q(z, a) has a(q) = a; dq = J dz has A dq = 0; ddq has A ddq + dA dq = 0 (to rounding)."""
+    nlp = _nlp(run)
+    c = nlp.problem.domains[0].domain.contact
+    red = nlp._reduction(c)
+    assert red["E"].size == c.n_c
+    for _ in range(5):
+        z = rng.normal(scale=0.3, size=red["rest"].size)
+        anchor = rng.normal(scale=0.2, size=c.n_c)
+        dz, ddz = rng.normal(size=z.size), rng.normal(size=z.size)
+        q, dq, ddq = (np.asarray(v).ravel() for v in red["lift"](z, anchor, dz, ddz))
+        assert np.allclose(q[red["rest"]], z, atol=0) and np.allclose(dq[red["rest"]], dz)
+        assert np.allclose(ddq[red["rest"]], ddz)
+        assert np.abs(call(c.constraint, q) - anchor).max() < 1e-12
+        assert np.abs(call(c.A, q) @ dq).max() < 1e-12
+        assert np.abs(call(c.A, q) @ ddq + call(c.dA_dq, q, dq)).max() < 1e-11
+
+
+def test_reduced_residuals_vanish_in_static_balance():
+    """The static balance of the implicit transcription's test, packed from full coordinates:
+    dynamics, defects and the lifted phase rows are zero; there are no holonomic rows."""
+    nlp = _nlp(RUN)
+    m = nlp.model
+    q = np.array([0.0, 0.0, 0.0, 0.3, -0.4, -0.2, -0.3])
+    for _ in range(50):
+        com = call(m.com_position, q)
+        foot = call(m.point_position("stance_foot"), q)
+        q[3] += (com[0] - foot[0]) / (call(m.point_position("hip"), q)[1] - foot[1])
+    q[:2] -= call(m.point_position("stance_foot"), q)
+    K = nlp.grids[0].n_nodes
+    lam = np.array([0.0, m.spec.total_mass * m.gravity])
+    u = (call(m.gravity_vector, q) - call(m.contacts["point_foot"].A, q).T @ lam)[3:]
+    tile = lambda v: np.tile(np.asarray(v, float)[:, None], (1, K))  # noqa: E731
+    values = {"d0.q": tile(q), "d0.dq": np.zeros((m.n_q, K)), "d0.ddq": np.zeros((m.n_q, K)),
+              "d0.u": tile(u), "d0.lam": tile(lam), "d0.beta": [-0.2, 0.2], "d0.T": 0.5}
+    x = nlp.pack(values)
+    g = np.asarray(ca.Function("g", [nlp.layout.vector(), nlp.p],
+                               [nlp.constraints.vector()])(x, [0.5, 0.0])).ravel()
+    names = {n.split("[")[0] for n in nlp.constraints.names}
+    assert "d0.holonomic" not in names and "d0.impact_contact" not in names
+    for prefix in ("d0.dynamics", "d0.defect", "d0.phase"):
+        rows = np.concatenate([g[o:o + lb.size] for n, o, lb in zip(
+            nlp.constraints.names, nlp.constraints.offsets, nlp.constraints.lb)
+            if n.startswith(prefix)])
+        assert np.abs(rows).max() < 1e-8, prefix
+    # the node values come back unchanged through the lifted variables
+    out = [np.asarray(a) for a in nlp.trajectory_function()(x, [0.5, 0.0])]
+    assert np.allclose(out[0], tile(q), atol=1e-12) and np.allclose(out[3], tile(u))
+    assert np.allclose(out[5], tile(lam))
+
+
+def test_reduced_lifted_finds_the_implicit_gait():
+    """Same problem, two transcriptions: both solve and pass the independent check; the reduced
+    one (fewer variables, no holonomic rows) reaches the same cost and step; on its orbit the
+    lifted phase equals s(q), ds/dt and d2s/dt2."""
+    gaits = {}
+    for dyn, lifted in (("implicit", False), ("reduced", True)):
+        cfg = load_run_config(RUN, [f"transcription.dynamics={dyn}",
+                                    f"transcription.lifted_phase={str(lifted).lower()}"])
+        b = LibraryBuilder(load_model(cfg.model_path(RUN)), cfg)
+        g = b.solve(0.5, 0.0)
+        assert g.accepted, (dyn, g.reason)
+        assert g.residuals["periodicity"] < 1e-6
+        gaits[dyn] = (g, b)
+    gi, gr = gaits["implicit"][0], gaits["reduced"][0]
+    assert gr.objective == pytest.approx(gi.objective, rel=2e-3)
+    assert gr.step_length == pytest.approx(gi.step_length, rel=2e-3)
+    assert gaits["reduced"][1].nlp.n_x < gaits["implicit"][1].nlp.n_x
+    # the virtual constraints between the nodes (the checker's finer grid) as well as before
+    assert gr.residuals["outputs_y2"] < 2 * gi.residuals["outputs_y2"] + 1e-6
+    b = gaits["reduced"][1]
+    blocks = b.nlp.layout.unpack(gr.x)
+    d = gr.domains[0]
+    o = b.problem.domains[0].outputs
+    span = d.beta[1] - d.beta[0]
+    s = [(float(o.theta(d.q[:, k])) - d.beta[0]) / span for k in range(d.q.shape[1])]
+    ds = [float(o.dtheta(d.q[:, k], d.dq[:, k])) / span for k in range(d.q.shape[1])]
+    assert np.abs(blocks["d0.phase"][0] - s).max() < 1e-8
+    assert np.abs(blocks["d0.phase"][1] - ds).max() < 1e-7

@@ -2,8 +2,12 @@
 
 Hermite-Simpson (separated form, the interior/midpoint nodes carry their own variables, as in
 FROST) or trapezoid, per domain, with implicit dynamics (ddq and lam are decision variables and
-``M ddq + h - B u - B_h v - A^T lam = 0``, ``A ddq + dA dq = 0`` are constraints) or explicit
-dynamics (ddq and lam from a symbolic solve of the KKT system). Impacts are implicit too: the
+``M ddq + h - B u - B_h v - A^T lam = 0``, ``A ddq + dA dq = 0`` are constraints), the same in
+reduced coordinates (``dynamics="reduced"``: the base coordinates a domain's contact fixes follow
+from the others and a per-domain anchor, so the holonomic rows hold by construction and the
+defects act on the free coordinates only) or explicit dynamics (ddq and lam from a symbolic solve
+of the KKT system). ``lifted_phase``: the phase s and its first two time derivatives are node
+variables bound to theta(q) and its derivatives, so alpha meets only them in the output rows. Impacts are implicit too: the
 post-impact velocity and the impulse are variables bound by eq. (7) of the HZD exoskeleton paper.
 
 Constraints (Appendix III of that paper): (a) defects, (b) dynamics and the linear output dynamics of eq. (23)-(24) at
@@ -337,10 +341,9 @@ class GaitNLP:
                     S[i, m.coordinates.index(name)] = 1.0
                 A_imp = ca.vertcat(ci.A(qe), ca.DM(S)) if nl else ci.A(qe)
                 G.add(f"{tag}.impact", m.mass_matrix(qe) @ (DQP - dqe) - A_imp.T @ IMP)
-                nxt = prob.domains[(plan.index + 1) % len(prob.domains)].domain.contact
-                if self.dynamics != "reduced" or self._reduction(nxt) is None:
+                if self.dynamics != "reduced":
                     G.add(f"{tag}.impact_contact", ci.A(qe) @ DQP)
-                # else: the next domain's velocity continuity rows of its fixed coordinates
+                # reduced: the next domain's velocity continuity rows of its fixed coordinates
                 # say the same (its contact points are at rest after the impact)
                 dq_plus = DQP
             q_plus = qe
@@ -359,11 +362,11 @@ class GaitNLP:
         for i in range(nd):
             rows = np.arange(2 * n)
             j = (i + 1) % nd
-            red = self._reduction(prob.domains[j].domain.contact) if self.dynamics == "reduced" \
-                else None
-            if red is not None and not impacts[i]:
+            if self.dynamics == "reduced" and not impacts[i]:
+                red = self._reduction(prob.domains[j].domain.contact)
                 # no impact: the previous contact already holds the next one's points at rest,
                 # so the velocity rows of the next domain's fixed coordinates are implied
+                self._check_held(prob.domains[i], prob.domains[j])
                 rows = np.setdiff1d(rows, n + red["E"])
             G.add(f"d{i}.reset_continuity", (starts[j] - ends[i])[rows.tolist()])
         # (j) speed, step length and duration, clearance; (k) retraction
@@ -448,6 +451,26 @@ class GaitNLP:
         out = dict(E=E_arr, rest=rest, lift=lift)
         self._reductions[c.name] = out
         return out
+
+    def _check_held(self, prev, nxt) -> None:
+        """Reduced form, a domain change without impact: the next contact's points must be at
+        rest whenever the previous contact holds (e.g. flat foot -> toe); checked on random
+        states of the previous domain's lift. Raises ValueError otherwise."""
+        red = self._reduction(prev.domain.contact)
+        c_next = nxt.domain.contact
+        rng = np.random.default_rng(0)
+        worst = 0.0
+        for _ in range(3):
+            z = rng.normal(scale=0.3, size=red["rest"].size)
+            a = rng.normal(scale=0.1, size=red["E"].size)
+            q, dq, _ = red["lift"](z, a, rng.normal(size=z.size), np.zeros(z.size))
+            worst = max(worst, float(np.abs(np.asarray(c_next.A(q) @ dq)).max()))
+        if worst > 1e-9:
+            raise ValueError(
+                f"transcription.dynamics 'reduced': domain {nxt.name!r} starts without an impact "
+                f"but its contact {c_next.name!r} is not held at rest by domain {prev.name!r}'s "
+                f"contact {prev.domain.contact.name!r} (contact speed up to {worst:.3g}); use "
+                f"'implicit'")
 
     def pack(self, values: dict) -> np.ndarray:
         """Primal vector from full-coordinate node values: ``"d<i>.q"``, ``"d<i>.dq"``,

@@ -158,9 +158,13 @@ def test_interrupted_run_resumes_from_its_checkpoint(small_library, tmp_path):
     assert res.sweep.gaits[1].objective == lib.gaits[0].objective  # reused, not re-solved
 
 
-def test_interrupted_run_leaves_every_finished_gait_in_its_checkpoint(tmp_path):
+@pytest.mark.parametrize("overrides", [
+    [], ["transcription.dynamics=reduced", "transcription.lifted_phase=true"],
+], ids=["implicit", "reduced"])
+def test_interrupted_run_leaves_every_finished_gait_in_its_checkpoint(tmp_path, overrides):
     """Checkpoints are throttled in time, but an interrupt (Ctrl-C) still writes every gait
-    finished so far; the next run resumes from them."""
+    finished so far; the next run resumes from them (in reduced form the chain's primal point is
+    rebuilt from the stored full-coordinate trajectories)."""
     out = tmp_path / "stopped.h5"
 
     def stop_after_two(event):
@@ -168,12 +172,14 @@ def test_interrupted_run_leaves_every_finished_gait_in_its_checkpoint(tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        generate_library(RUN, out, progress=stop_after_two, checkpoint_every_s=1e9)
+        generate_library(RUN, out, overrides=overrides, progress=stop_after_two,
+                         checkpoint_every_s=1e9)
     assert not out.exists()
     part = read_library(checkpoint_path(out), allow_partial=True)
     assert len(part.gaits) == 2 and not part.complete
-    res = generate_library(RUN, out)
+    res = generate_library(RUN, out, overrides=overrides)
     assert res.resumed == 2 and len(res.sweep.gaits) == 3 and not checkpoint_path(out).exists()
+    assert all(g.accepted for g in res.sweep.gaits)
 
 
 def test_cli_generate_show_plot_export(small_library, tmp_path, capsys):
@@ -213,7 +219,9 @@ def test_library_without_accepted_gaits_cannot_interpolate():
 @pytest.mark.parametrize("overrides", [
     ["transcription.method=trapezoid", "transcription.n_intervals=40"],
     ["gait.cost=cost_of_transport"],
-], ids=["trapezoid", "cost_of_transport"])
+    ["transcription.method=trapezoid", "transcription.n_intervals=40",
+     "transcription.dynamics=reduced", "transcription.lifted_phase=true"],
+], ids=["trapezoid", "cost_of_transport", "trapezoid_reduced"])
 def test_other_transcription_and_cost_solve_and_pass_the_checks(tmp_path, overrides):
     out = tmp_path / "one.h5"
     res = generate_library(RUN, out, overrides=overrides + ["library.speeds_mps=[0.5]",
@@ -270,6 +278,16 @@ def test_seed_from_a_library_starts_the_seed_solve_there(small_library, tmp_path
     (gc,), (gs,) = cold.sweep.gaits, seeded.sweep.gaits
     assert gs.accepted and gs.objective == pytest.approx(gc.objective, rel=1e-6)
     assert gs.solve_stats["iterations"] < gc.solve_stats["iterations"]
+    # across transcriptions: the implicit library seeds the reduced form (its trajectories, not
+    # its decision vector, are carried over)
+    red = ["transcription.dynamics=reduced", "transcription.lifted_phase=true",
+           "library.speeds_mps=[0.5]"]
+    cold_r = generate_library(run, tmp_path / "cold_r.h5", overrides=red)
+    seeded_r = generate_library(run, tmp_path / "seeded_r.h5", overrides=red + [
+        f"library.seed_from={small_library.path}"])
+    (gcr,), (gsr,) = cold_r.sweep.gaits, seeded_r.sweep.gaits
+    assert gsr.accepted and gsr.objective == pytest.approx(gcr.objective, rel=1e-6)
+    assert gsr.solve_stats["iterations"] < gcr.solve_stats["iterations"]
     with pytest.raises(GaitoptError, match="library.seed_from.*another model"):
         generate_library(run, tmp_path / "x.h5", overrides=[
             f"library.seed_from={ROOT / 'gait_library' / 'exo8.h5'}"])

@@ -112,3 +112,18 @@ def test_reduced_lifted_finds_the_implicit_gait():
     ds = [float(o.dtheta(d.q[:, k], d.dq[:, k])) / span for k in range(d.q.shape[1])]
     assert np.abs(blocks["d0.phase"][0] - s).max() < 1e-8
     assert np.abs(blocks["d0.phase"][1] - ds).max() < 1e-7
+
+
+def test_domain_change_without_impact_needs_a_held_contact():
+    """exo8's flat foot -> toe change has no impact: the flat foot already holds the toe at rest,
+    so the toe domain's velocity continuity rows of its fixed coordinates are implied (and left
+    out). A change into a contact the previous one does not hold is refused by name."""
+    exo8 = ROOT / "configs" / "runs" / "exo8.yaml"
+    nlp = _nlp(exo8)
+    heel, flat, toe = nlp.problem.domains
+    nlp._check_held(flat, toe)
+    with pytest.raises(ValueError, match="'toe_contact' starts without an impact.*'heel'"):
+        nlp._check_held(heel, toe)
+    rows = [lb.size for n, lb in zip(nlp.constraints.names, nlp.constraints.lb)
+            if n == "d1.reset_continuity"]
+    assert rows == [2 * nlp.model.n_q - toe.domain.contact.n_c]

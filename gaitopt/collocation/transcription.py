@@ -32,6 +32,10 @@ from gaitopt.collocation.layout import Constraints, Layout
 from gaitopt.collocation.problem import GaitProblem
 
 
+class ReductionError(ValueError):
+    """``dynamics="reduced"`` asked of a model or hybrid sequence that does not admit it."""
+
+
 def _ground_frame(slope):
     """(tangent, normal) unit vectors of the ground line; slope is a float or SX."""
     t = ca.vertcat(ca.cos(slope), ca.sin(slope))
@@ -409,7 +413,7 @@ class GaitNLP:
             return self._reductions[c.name]
         m = self.model
         if m.spec.base.type != "floating":
-            raise ValueError(f"transcription.dynamics 'reduced' needs a floating base; model "
+            raise ReductionError(f"transcription.dynamics 'reduced' needs a floating base; model "
                              f"{m.name!r} has base type {m.spec.base.type!r} (use 'implicit')")
         nb = len(m.spec.base.coordinates)
         q, n = m.q, m.n_q
@@ -419,7 +423,7 @@ class GaitNLP:
             cand = [j for j in range(nb) if j not in E
                     and ca.jacobian(a[i], q[j]).is_one()]
             if not cand:
-                raise ValueError(f"transcription.dynamics 'reduced': contact {c.name!r} row "
+                raise ReductionError(f"transcription.dynamics 'reduced': contact {c.name!r} row "
                                  f"{c.row_names[i]!r} fixes no base coordinate with unit "
                                  f"derivative (use 'implicit')")
             E.append(cand[0])
@@ -436,7 +440,7 @@ class GaitNLP:
             ready = [i for i in todo
                      if all(ca.jacobian(a[i] - q[E[i]], u).is_zero() for u in unknown)]
             if not ready:
-                raise ValueError(f"transcription.dynamics 'reduced': the rows of contact "
+                raise ReductionError(f"transcription.dynamics 'reduced': the rows of contact "
                                  f"{c.name!r} cannot be solved for base coordinates one by one "
                                  f"(use 'implicit')")
             for i in ready:
@@ -455,7 +459,7 @@ class GaitNLP:
     def _check_held(self, prev, nxt) -> None:
         """Reduced form, a domain change without impact: the next contact's points must be at
         rest whenever the previous contact holds (e.g. flat foot -> toe); checked on random
-        states of the previous domain's lift. Raises ValueError otherwise."""
+        states of the previous domain's lift. Raises ReductionError otherwise."""
         red = self._reduction(prev.domain.contact)
         c_next = nxt.domain.contact
         rng = np.random.default_rng(0)
@@ -466,7 +470,7 @@ class GaitNLP:
             q, dq, _ = red["lift"](z, a, rng.normal(size=z.size), np.zeros(z.size))
             worst = max(worst, float(np.abs(np.asarray(c_next.A(q) @ dq)).max()))
         if worst > 1e-9:
-            raise ValueError(
+            raise ReductionError(
                 f"transcription.dynamics 'reduced': domain {nxt.name!r} starts without an impact "
                 f"but its contact {c_next.name!r} is not held at rest by domain {prev.name!r}'s "
                 f"contact {prev.domain.contact.name!r} (contact speed up to {worst:.3g}); use "

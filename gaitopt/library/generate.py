@@ -13,11 +13,13 @@ used.
 from __future__ import annotations
 
 import json
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from gaitopt.collocation.transcription import ReductionError
 from gaitopt.errors import ConfigError
 from gaitopt.library.io import LibraryFile, LibraryFormatError, read_library, write_library
 from gaitopt.library.sweep import Event, Failure, LibraryBuilder, SweepResult
@@ -53,7 +55,13 @@ def generate_library(run_path, output, *, overrides: list[str] | None = None,
     model = load_model(model_path)
     model_yaml = Path(model_path).read_text()
     config_json = cfg.to_json()
-    builder = LibraryBuilder(model, cfg, progress)
+    try:
+        builder = LibraryBuilder(model, cfg, progress)
+    except ReductionError as exc:
+        msg = re.sub(r"^transcription\.dynamics 'reduced':? ", "", str(exc))
+        msg = re.sub(r";? \(?use 'implicit'\)?$", "", msg)
+        raise ConfigError.single(run_path, "transcription.dynamics", msg, "reduced",
+                                 "implicit or explicit for this model") from None
     part = checkpoint_path(output)
     done = []
     if resume and part.exists():

@@ -127,3 +127,28 @@ def test_domain_change_without_impact_needs_a_held_contact():
     rows = [lb.size for n, lb in zip(nlp.constraints.names, nlp.constraints.lb)
             if n == "d1.reset_continuity"]
     assert rows == [2 * nlp.model.n_q - toe.domain.contact.n_c]
+
+
+def test_a_run_the_reduced_form_cannot_take_is_refused_by_key(tmp_path, capsys):
+    """A hybrid sequence whose flat-foot domain is only a heel contact: the toe domain then starts
+    without an impact on a contact nobody holds. `gaitopt generate --set
+    transcription.dynamics=reduced` names the run file, the key and what is allowed (exit 2)."""
+    import yaml
+
+    from gaitopt.cli import main
+
+    model = yaml.safe_load((ROOT / "configs" / "models" / "exo8.yaml").read_text())
+    for dom in model["domains"]:
+        if dom["name"] == "flat_foot":
+            dom["contact"] = "heel"
+            dom["guard"] = {"kind": "point_height", "point": "swing_heel"}
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(model, sort_keys=False))
+    run = yaml.safe_load((ROOT / "configs" / "runs" / "exo8.yaml").read_text())
+    run["model"] = str(tmp_path / "m.yaml")
+    (tmp_path / "r.yaml").write_text(yaml.safe_dump(run, sort_keys=False))
+    code = main(["generate", str(tmp_path / "r.yaml"), "-o", str(tmp_path / "o.h5"),
+                 "--set", "transcription.dynamics=reduced"])
+    err = capsys.readouterr().err
+    assert code == 2 and not (tmp_path / "o.h5").exists()
+    assert "r.yaml: transcription.dynamics: domain 'toe_contact' starts without an impact" in err
+    assert "allowed: implicit or explicit for this model" in err

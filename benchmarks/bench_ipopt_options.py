@@ -10,8 +10,10 @@ into the cold instance's) — by default the candidates measured for the README:
 tolerances, the adaptive barrier update, a limited-memory Hessian and the SPRAL linear solver.
 ``--set key=value[;key=value...]`` variants change the run file instead (e.g. the implicit or
 explicit transcription); they also report the NLP and IPOPT build time. Printed per variant: iterations
-and wall time per speed, the median, and its ratio to the defaults' median. Every solve must reach the same optimum (objective to 1e-6); a variant that does
-not converge is printed with IPOPT's status.
+and wall time per speed, the median, and its ratio to the defaults' median, and whether every
+solve reached the defaults' optimum (objective to 1e-6) — else the objectives (another
+transcription converges to its own discretisation's optimum) or, for a variant that does not
+converge, IPOPT's statuses.
 """
 
 from __future__ import annotations

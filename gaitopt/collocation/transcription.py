@@ -33,7 +33,12 @@ from gaitopt.collocation.problem import GaitProblem
 
 
 class ReductionError(ValueError):
-    """``dynamics="reduced"`` asked of a model or hybrid sequence that does not admit it."""
+    """``dynamics="reduced"`` asked of a model or hybrid sequence that does not admit it;
+    ``reason`` says why (what the run file's error reports)."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
+        super().__init__(f"transcription.dynamics 'reduced': {reason} (use 'implicit')")
 
 
 def _ground_frame(slope):
@@ -95,6 +100,7 @@ class GaitNLP:
         self.p = ca.SX.sym("p", 2)
         self.grids = [Grid(method, d.n_intervals) for d in problem.domains]
         self._reductions: dict = {}
+        self._traj_fun: ca.Function | None = None
         self._build()
         # prune_fixed=False keeps the identically-zero rows (for benchmarks/bench_prune.py)
         self.n_pruned = self._prune_fixed() if prune_fixed else 0
@@ -413,8 +419,8 @@ class GaitNLP:
             return self._reductions[c.name]
         m = self.model
         if m.spec.base.type != "floating":
-            raise ReductionError(f"transcription.dynamics 'reduced' needs a floating base; model "
-                             f"{m.name!r} has base type {m.spec.base.type!r} (use 'implicit')")
+            raise ReductionError(f"needs a floating base; model {m.name!r} has base type "
+                                 f"{m.spec.base.type!r}")
         nb = len(m.spec.base.coordinates)
         q, n = m.q, m.n_q
         a = c._a
@@ -423,9 +429,8 @@ class GaitNLP:
             cand = [j for j in range(nb) if j not in E
                     and ca.jacobian(a[i], q[j]).is_one()]
             if not cand:
-                raise ReductionError(f"transcription.dynamics 'reduced': contact {c.name!r} row "
-                                 f"{c.row_names[i]!r} fixes no base coordinate with unit "
-                                 f"derivative (use 'implicit')")
+                raise ReductionError(f"contact {c.name!r} row {c.row_names[i]!r} fixes no base "
+                                     f"coordinate with unit derivative")
             E.append(cand[0])
         E_arr = np.array(E, int)
         rest = np.array([j for j in range(n) if j not in E], int)
@@ -440,9 +445,8 @@ class GaitNLP:
             ready = [i for i in todo
                      if all(ca.jacobian(a[i] - q[E[i]], u).is_zero() for u in unknown)]
             if not ready:
-                raise ReductionError(f"transcription.dynamics 'reduced': the rows of contact "
-                                 f"{c.name!r} cannot be solved for base coordinates one by one "
-                                 f"(use 'implicit')")
+                raise ReductionError(f"the rows of contact {c.name!r} cannot be solved for base "
+                                     f"coordinates one by one")
             for i in ready:
                 known = ca.vertcat(*[v if v is not None else ca.SX(0) for v in qv])
                 qv[E[i]] = anc[i] - ca.substitute(a[i] - q[E[i]], q, known)
@@ -471,10 +475,9 @@ class GaitNLP:
             worst = max(worst, float(np.abs(np.asarray(c_next.A(q) @ dq)).max()))
         if worst > 1e-9:
             raise ReductionError(
-                f"transcription.dynamics 'reduced': domain {nxt.name!r} starts without an impact "
-                f"but its contact {c_next.name!r} is not held at rest by domain {prev.name!r}'s "
-                f"contact {prev.domain.contact.name!r} (contact speed up to {worst:.3g}); use "
-                f"'implicit'")
+                f"domain {nxt.name!r} starts without an impact but its contact {c_next.name!r} "
+                f"is not held at rest by domain {prev.name!r}'s contact "
+                f"{prev.domain.contact.name!r} (contact speed up to {worst:.3g})")
 
     def pack(self, values: dict) -> np.ndarray:
         """Primal vector from full-coordinate node values: ``"d<i>.q"``, ``"d<i>.dq"``,
@@ -513,7 +516,7 @@ class GaitNLP:
     def trajectory_function(self) -> ca.Function:
         """Function (x, p) -> per domain q, dq, ddq (n_q, K), u (n_u, K), v (n_h, K) and lam
         (n_c, K): the node values whichever variables carry them."""
-        if getattr(self, "_traj_fun", None) is None:
+        if self._traj_fun is None:
             outs = []
             for d in self._vars:
                 outs += [ca.SX(d[k]) for k in ("q", "dq", "ddq", "u", "v", "lam")]

@@ -13,7 +13,6 @@ used.
 from __future__ import annotations
 
 import json
-import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,9 +57,7 @@ def generate_library(run_path, output, *, overrides: list[str] | None = None,
     try:
         builder = LibraryBuilder(model, cfg, progress)
     except ReductionError as exc:
-        msg = re.sub(r"^transcription\.dynamics 'reduced':? ", "", str(exc))
-        msg = re.sub(r";? \(?use 'implicit'\)?$", "", msg)
-        raise ConfigError.single(run_path, "transcription.dynamics", msg, "reduced",
+        raise ConfigError.single(run_path, "transcription.dynamics", exc.reason, "reduced",
                                  "implicit or explicit for this model") from None
     part = checkpoint_path(output)
     done = []

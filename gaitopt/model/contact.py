@@ -102,23 +102,24 @@ class ContactMode:
                                ["q", "dq"], ["M_lam", "C_lam", "N_lam", "P"])
 
     # ---------------------------------------------------------------------------- helpers
-    def normal_tangent(self, lam):
+    def normal_tangent(self, lam, slope: float | None = None):
         """(normal, tangential) components (N) of the point force in ``lam`` w.r.t. the ground
-        slope; works on numpy arrays and casadi symbols."""
+        of ``slope`` rad (default: the model's); works on numpy arrays and casadi symbols."""
         ix = self.row_names.index(f"{self.point}.x")
         iy = self.row_names.index(f"{self.point}.y")
-        g = self.model.slope
+        g = self.model.slope if slope is None else slope
         fx, fy = lam[ix], lam[iy]
         normal = -np.sin(g) * fx + np.cos(g) * fy
         tangent = np.cos(g) * fx + np.sin(g) * fy
         return normal, tangent
 
-    def cop_offset(self, lam):
-        """Distance (m) along the ground from the constrained point to the centre of pressure of
-        a flat-foot contact: moment / normal force."""
+    def cop_offset(self, lam, slope: float | None = None):
+        """Distance (m) along the ground (of ``slope`` rad, default the model's) from the
+        constrained point to the centre of pressure of a flat-foot contact: moment / normal
+        force."""
         if self.angle_link is None:
             raise ValueError(f"contact {self.name!r} has no angle constraint (not flat_foot)")
-        normal, _ = self.normal_tangent(lam)
+        normal, _ = self.normal_tangent(lam, slope)
         return lam[self.row_names.index(f"{self.angle_link}.angle")] / normal
 
     def project(self, x, a_ref, rows=None, max_iter: int = 30):

@@ -166,7 +166,7 @@ class GaitChecker:
             qp, dqp = call(self.resets[i].function, qe, dqe)
             per = max(per, float(np.max(np.abs(np.concatenate([qp, dqp]) - nxt.x_plus))))
             tau_e = m.B @ d_traj.u[:, -1] + m.B_human @ d_traj.v[:, -1]
-            guard = max(guard, abs(_guard_value(m, d, qe, dqe, tau_e, nvec, tvec)))
+            guard = max(guard, abs(_guard_value(m, d, qe, dqe, tau_e, slope)))
             if d.guard.kind == "point_height":
                 vel = call(m.point_velocity(d.guard.point), qe, dqe)
                 transversal &= bool(nvec @ vel < 0)
@@ -229,16 +229,15 @@ def _outputs(model, d_traj, d):
 _OUTPUTS: dict = {}
 
 
-def _guard_value(m, d, q, dq, tau, nvec, tvec) -> float:
-    """Domain ``d``'s guard at (q, dq) with joint torques ``tau`` on the gait's ground (unit
-    normal ``nvec``, tangent ``tvec``), not the model's: the height (m) of the guard point, or for
-    a centre-of-pressure guard the distance (m) along the ground from the contact point to the
-    guard point minus the COP offset, moment / normal force."""
+def _guard_value(m, d, q, dq, tau, slope: float) -> float:
+    """Domain ``d``'s guard at (q, dq) with joint torques ``tau`` on the gait's ground of
+    ``slope`` rad, not the model's: the height (m) of the guard point, or for a
+    centre-of-pressure guard the distance (m) along the ground from the contact point to the
+    guard point minus the COP offset (:meth:`ContactMode.cop_offset`)."""
+    p = call(m.point_position(d.guard.point), q)
     if d.guard.kind == "point_height":
-        return float(nvec @ call(m.point_position(d.guard.point), q))
+        return float(-np.sin(slope) * p[0] + np.cos(slope) * p[1])
     c = d.contact
-    lam = np.atleast_1d(call(c.lam, q, dq, tau))
-    F = np.array([lam[c.row_names.index(f"{c.point}.x")], lam[c.row_names.index(f"{c.point}.y")]])
-    Mz = lam[c.row_names.index(f"{c.angle_link}.angle")]
-    dist = tvec @ (call(m.point_position(d.guard.point), q) - call(m.point_position(c.point), q))
-    return float(dist - Mz / (nvec @ F))
+    tvec = np.array([np.cos(slope), np.sin(slope)])
+    dist = tvec @ (p - call(m.point_position(c.point), q))
+    return float(dist - c.cop_offset(np.atleast_1d(call(c.lam, q, dq, tau)), slope))

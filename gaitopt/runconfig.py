@@ -152,6 +152,12 @@ class Solver(_Strict):
         "rabbit sweep: from the neighbour's solution the filter rejects the full Newton step "
         "for 10 iterations (IPOPT's default trigger) before the watchdog accepts it; 1 cuts a "
         "warm solve from 18 to 9 iterations")
+    neg_curv_test_tol: float = Field(
+        0.0, ge=0, description="IPOPT's neg_curv_test_tol. 0 (IPOPT's default): the KKT matrix "
+        "is refactorised with growing Hessian regularisation until its inertia is right (on "
+        "the rabbit's cold solves 36 factorisations in 21 iterations); > 0: IPOPT's "
+        "inertia-free test of the direction's curvature, which skips most of those "
+        "refactorisations")
     nlp_scaling: Literal["none", "gradient-based"] = Field(
         "none", description="IPOPT's nlp_scaling_method. gaitopt's constraints are written in "
         "their physical units; IPOPT's gradient-based row scaling (its default) shrinks the "

@@ -27,6 +27,12 @@ solver:
   # warm starts begin at a barrier of 1e-6 (the default 1e-4): the reduced sweep's warm steps take
   # 76 instead of 91 iterations in all (1e-8: 69; a 1e-5 bound push instead stalls two of them)
   mu_init_warm: 1.0e-6
+  # IPOPT's inertia-free curvature test: the cold seed needs 18 KKT factorisations instead of 36
+  # (each ~4 ms); cold solves 0.71x the time, same optima (benchmarks/bench_ipopt_options.py)
+  neg_curv_test_tol: 1.0e-12
+  # with few factorisations per solve METIS' ordering time (~10 ms per solve) no longer pays for
+  # its smaller factor: AMF makes the library 5 % faster (2.42 vs 2.55-2.66 s), same gaits
+  pivot_order: amf
 library:
   speeds_mps: [0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85, 0.95, 1.05]
   seed_speed_mps: 0.55

@@ -91,14 +91,17 @@ class GaitSolver:
     physical units and IPOPT's gradient-based scaling tripled the rabbit's cold iterations);
     ``pivot_order``: MUMPS' fill-reducing order, a key of ``_PIVOT_ORDER``; ``cse``: merge
     common subexpressions of f and g before the derivatives are built;
-    ``warm_watchdog_trigger``: IPOPT's ``watchdog_shortened_iter_trigger`` for warm starts.
+    ``warm_watchdog_trigger``: IPOPT's ``watchdog_shortened_iter_trigger`` for warm starts;
+    ``neg_curv_test_tol``: IPOPT's ``neg_curv_test_tol`` (0: IPOPT's inertia test, which
+    refactorises the KKT matrix until its inertia is right; > 0: the inertia-free curvature test
+    of the computed direction, which skips most of those refactorisations).
     Both instances share one set of derivative Functions, built with the first."""
 
     def __init__(self, nlp: GaitNLP, *, max_iter: int = 500, tol: float = 1e-8,
                  constr_viol_tol: float = 1e-8, print_level: int = 0, mu_init_warm: float = 1e-4,
                  warm_max_iter: int = 40, warm_push: float = 1e-3,
                  nlp_scaling: str = "none", pivot_order: str = "metis", cse: bool = True,
-                 warm_watchdog_trigger: int = 1):
+                 warm_watchdog_trigger: int = 1, neg_curv_test_tol: float = 0.0):
         self.nlp = nlp
         self.max_iter = max_iter
         base = {"ipopt.max_iter": max_iter, "ipopt.tol": tol,
@@ -109,6 +112,8 @@ class GaitSolver:
                 "ipopt.mumps_permuting_scaling": 0, "ipopt.mumps_scaling": 0,
                 "ipopt.mumps_pivot_order": _PIVOT_ORDER[pivot_order],
                 "ipopt.nlp_scaling_method": nlp_scaling}
+        if neg_curv_test_tol > 0:
+            base["ipopt.neg_curv_test_tol"] = neg_curv_test_tol
         self._base = base
         self._warm_opts = dict(base, **{"ipopt.warm_start_init_point": "yes",
                                         "ipopt.max_iter": min(warm_max_iter, max_iter),
@@ -138,9 +143,16 @@ class GaitSolver:
                   print_level=s.print_level, mu_init_warm=s.mu_init_warm,
                   warm_max_iter=s.warm_max_iter, warm_push=s.warm_bound_push,
                   nlp_scaling=s.nlp_scaling, pivot_order=s.pivot_order, cse=s.cse,
-                  warm_watchdog_trigger=s.warm_watchdog_trigger)
+                  warm_watchdog_trigger=s.warm_watchdog_trigger,
+                  neg_curv_test_tol=s.neg_curv_test_tol)
         kw.update(override)
         return cls(nlp, **kw)
+
+    @property
+    def ipopt_options(self) -> dict:
+        """The nlpsol options of the cold-start instance (a copy; the warm one adds IPOPT's
+        warm-start options to them)."""
+        return dict(self._base)
 
     def _instance(self, warm: bool):
         attr = "_warm" if warm else "_cold"

@@ -83,10 +83,12 @@ class GaitChecker:
         self.weight = model.spec.total_mass * model.gravity
 
     def _mapped(self, fun: ca.Function, n: int) -> ca.Function:
-        key = (fun.name(), n)
+        """``fun`` evaluated at n points in one call (inputs of the unmapped size are shared);
+        keyed by the Function object, which the cache keeps alive."""
+        key = (id(fun), n)
         if key not in self._maps:
-            self._maps[key] = fun.map(n)
-        return self._maps[key]
+            self._maps[key] = (fun, fun.map(n))
+        return self._maps[key][1]
 
     def check(self, gait) -> dict:
         m, lim = self.model, self.limits
@@ -152,13 +154,13 @@ class GaitChecker:
                         heights = heights[:-1]  # the strike itself
                     if heights.size:
                         min_height = min(min_height, float(heights.min()))
-            a = np.column_stack([np.atleast_1d(call(c.constraint, q[:, k])) for k in range(K)])
+            a = np.atleast_2d(np.asarray(self._mapped(c.constraint, K)(q)))
             holo = max(holo, float(np.max(np.abs(a - a[:, :1]))))
-            outs_fun = _outputs(m, d_traj, d)
-            for k in range(K):
-                y2, dy2 = outs_fun(q[:, k], dq[:, k])
-                y2max = max(y2max, float(np.max(np.abs(y2))))
-                dy2max = max(dy2max, float(np.max(np.abs(dy2))))
+            outs = _outputs(m, d_traj, d)
+            y2 = np.asarray(self._mapped(outs.y2, K)(q, d_traj.alpha, d_traj.beta))
+            dy2 = np.asarray(self._mapped(outs.dy2, K)(q, dq, d_traj.alpha, d_traj.beta))
+            y2max = max(y2max, float(np.max(np.abs(y2), initial=0.0)))
+            dy2max = max(dy2max, float(np.max(np.abs(dy2), initial=0.0)))
         per, guard, transversal = 0.0, 0.0, True
         for i, (d_traj, d) in enumerate(zip(gait.domains, hyb)):
             nxt = gait.domains[(i + 1) % len(gait.domains)]
@@ -209,7 +211,8 @@ class GaitChecker:
 
 
 def _outputs(model, d_traj, d):
-    """Numeric y2, dy2 of a stored domain trajectory (its own phase and output definitions)."""
+    """The outputs (:class:`gaitopt.hzd.outputs.DomainOutputs`) a stored domain trajectory was
+    designed with: its own output coordinates, Bezier degree and phase points."""
     from gaitopt.hzd.outputs import DomainOutputs, OutputSpec
 
     key = (model.hash, tuple(d_traj.outputs), d_traj.alpha.shape[1] - 1, d.name,
@@ -218,12 +221,7 @@ def _outputs(model, d_traj, d):
         _OUTPUTS[key] = DomainOutputs(model, OutputSpec(tuple(d_traj.outputs), False,
                                                         d_traj.phase_point, d_traj.stance_point),
                                       d_traj.alpha.shape[1] - 1, d.name)
-    outs = _OUTPUTS[key]
-
-    def f(q, dq):
-        return (call(outs.y2, q, d_traj.alpha, d_traj.beta),
-                call(outs.dy2, q, dq, d_traj.alpha, d_traj.beta))
-    return f
+    return _OUTPUTS[key]
 
 
 _OUTPUTS: dict = {}

@@ -152,3 +152,23 @@ def test_a_run_the_reduced_form_cannot_take_is_refused_by_key(tmp_path, capsys):
     assert code == 2 and not (tmp_path / "o.h5").exists()
     assert "r.yaml: transcription.dynamics: domain 'toe_contact' starts without an impact" in err
     assert "allowed: implicit or explicit for this model" in err
+
+
+def test_inertia_free_curvature_test_reaches_the_same_gait():
+    """``solver.neg_curv_test_tol`` (the rabbit run's setting) reaches IPOPT and changes only
+    how IPOPT regularises the KKT system, not the optimum: the same gait as with IPOPT's inertia
+    test, accepted by the independent check."""
+    gaits = []
+    for tol in ("0", "1e-12"):
+        cfg = load_run_config(RUN, ["transcription.dynamics=reduced",
+                                    "transcription.lifted_phase=true",
+                                    f"solver.neg_curv_test_tol={tol}"])
+        b = LibraryBuilder(load_model(cfg.model_path(RUN)), cfg)
+        assert ("ipopt.neg_curv_test_tol" in b.solver.ipopt_options) == (tol != "0")
+        g = b.solve(0.5, 0.0)
+        assert g.accepted, (tol, g.reason)
+        gaits.append(g)
+    plain, free = gaits
+    assert free.objective == pytest.approx(plain.objective, rel=1e-6)
+    assert free.step_length == pytest.approx(plain.step_length, rel=1e-5)
+    assert np.abs(free.domains[0].q - plain.domains[0].q).max() < 1e-4

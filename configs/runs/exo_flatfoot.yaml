@@ -32,3 +32,7 @@ transcription:
 library:
   speeds_mps: [0.13, 0.15, 0.18, 0.20, 0.24, 0.29, 0.34]
   seed_speed_mps: 0.20
+solver:
+  # IPOPT's inertia-free curvature test instead of refactorising until the inertia is right:
+  # library 7.4 s -> 5.0 s as a process, the same gaits to 6e-8 in q (README, Benchmarks)
+  neg_curv_test_tol: 1.0e-12

@@ -158,6 +158,11 @@ class Solver(_Strict):
         "the rabbit's cold solves 36 factorisations in 21 iterations); > 0: IPOPT's "
         "inertia-free test of the direction's curvature, which skips most of those "
         "refactorisations")
+    retry_max_iter: int | None = Field(
+        None, ge=1, description="iterations a restart from the neighbour's primal point (after "
+        "a failed warm start) may take before the sweep bisects towards the speed; default "
+        "max_iter. Measured on the rabbit at three slopes: the restarts that converge take "
+        "20-28 iterations, the ones that do not run to max_iter")
     nlp_scaling: Literal["none", "gradient-based"] = Field(
         "none", description="IPOPT's nlp_scaling_method. gaitopt's constraints are written in "
         "their physical units; IPOPT's gradient-based row scaling (its default) shrinks the "
@@ -191,6 +196,11 @@ class Library(_Strict):
         "this run's variable bounds (a longer minimum domain duration, say) are brought inside "
         "in this many solves, stage k moving each violated bound from the seed's value to the "
         "run's by k/seed_stages, every stage starting from the last one's solution")
+    workers: int = Field(
+        1, ge=1, le=64, description="processes that run the sweep's chains at once (each "
+        "slope's seed is solved first, in this process; then every chain up and down the speeds "
+        "is a task for a forked worker). 1: the chains run in turn in this process. The gaits "
+        "are the same either way")
 
     @model_validator(mode="after")
     def _speeds(self) -> "Library":

@@ -33,6 +33,9 @@ solver:
   # with few factorisations per solve METIS' ordering time (~10 ms per solve) no longer pays for
   # its smaller factor: AMF makes the library 5 % faster (2.42 vs 2.55-2.66 s), same gaits
   pivot_order: amf
+  # a restart from the neighbour's primal point converges in 20-28 iterations or not at all: at
+  # three slopes (library.slopes_rad=[0, 0.05, -0.05]) the library takes 7.3 s instead of 14.7 s
+  retry_max_iter: 100
 library:
   speeds_mps: [0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85, 0.95, 1.05]
   seed_speed_mps: 0.55

@@ -3,7 +3,9 @@
 Two solver instances share one NLP: a cold one (IPOPT defaults) and a warm one that takes the
 neighbouring gait's primal and dual solution (``warm_start_init_point``, small ``mu_init``,
 bound pushes of 1e-3: 1e-9 stalls on the rabbit sweep's upper speeds) and gives up early (``warm_max_iter``): a warm step that does not converge quickly is
-cheaper to retry through an intermediate speed than to iterate on. Only ``SolveStatus.SUCCEEDED`` (IPOPT ``Solve_Succeeded``) is a success; everything
+cheaper to retry through an intermediate speed than to iterate on. A third instance, built only
+when needed, restarts from a neighbour's primal point with its own iteration cap
+(``retry_max_iter``). Only ``SolveStatus.SUCCEEDED`` (IPOPT ``Solve_Succeeded``) is a success; everything
 else, ``Solved_To_Acceptable_Level`` included, is recorded as a failure with IPOPT's own status.
 """
 
@@ -94,14 +96,17 @@ class GaitSolver:
     ``warm_watchdog_trigger``: IPOPT's ``watchdog_shortened_iter_trigger`` for warm starts;
     ``neg_curv_test_tol``: IPOPT's ``neg_curv_test_tol`` (0: IPOPT's inertia test, which
     refactorises the KKT matrix until its inertia is right; > 0: the inertia-free curvature test
-    of the computed direction, which skips most of those refactorisations).
-    Both instances share one set of derivative Functions, built with the first."""
+    of the computed direction, which skips most of those refactorisations);
+    ``retry_max_iter``: iteration cap of a restart from a neighbour's primal point (``solve(...,
+    retry=True)``; default ``max_iter``).
+    All instances share one set of derivative Functions, built with the first."""
 
     def __init__(self, nlp: GaitNLP, *, max_iter: int = 500, tol: float = 1e-8,
                  constr_viol_tol: float = 1e-8, print_level: int = 0, mu_init_warm: float = 1e-4,
                  warm_max_iter: int = 40, warm_push: float = 1e-3,
                  nlp_scaling: str = "none", pivot_order: str = "metis", cse: bool = True,
-                 warm_watchdog_trigger: int = 1, neg_curv_test_tol: float = 0.0):
+                 warm_watchdog_trigger: int = 1, neg_curv_test_tol: float = 0.0,
+                 retry_max_iter: int | None = None):
         self.nlp = nlp
         self.max_iter = max_iter
         base = {"ipopt.max_iter": max_iter, "ipopt.tol": tol,
@@ -125,10 +130,15 @@ class GaitSolver:
                                         "ipopt.warm_start_slack_bound_push": warm_push,
                                         "ipopt.warm_start_slack_bound_frac": warm_push,
                                         "ipopt.warm_start_mult_bound_push": warm_push})
+        # a restart needs its own instance only if its cap differs from the cold one's
+        self._retry_capped = retry_max_iter is not None and retry_max_iter < max_iter
+        self._retry_opts = dict(base, **{"ipopt.max_iter": min(retry_max_iter or max_iter,
+                                                                max_iter)})
         t0 = time.perf_counter()
         self._nlp_function = nlp.nlp_dict(cse)
         self._cold = None
         self._warm = None
+        self._retry = None
         self._derivatives: dict = {}
         self.lbx, self.ubx = nlp.layout.lower(), nlp.layout.upper()
         self.lbg, self.ubg = nlp.constraints.lower(), nlp.constraints.upper()
@@ -144,7 +154,7 @@ class GaitSolver:
                   warm_max_iter=s.warm_max_iter, warm_push=s.warm_bound_push,
                   nlp_scaling=s.nlp_scaling, pivot_order=s.pivot_order, cse=s.cse,
                   warm_watchdog_trigger=s.warm_watchdog_trigger,
-                  neg_curv_test_tol=s.neg_curv_test_tol)
+                  neg_curv_test_tol=s.neg_curv_test_tol, retry_max_iter=s.retry_max_iter)
         kw.update(override)
         return cls(nlp, **kw)
 
@@ -154,13 +164,14 @@ class GaitSolver:
         warm-start options to them)."""
         return dict(self._base)
 
-    def _instance(self, warm: bool):
-        attr = "_warm" if warm else "_cold"
+    def _instance(self, warm: bool, retry: bool = False):
+        kind = "warm" if warm else ("retry" if retry else "cold")
+        attr = f"_{kind}"
         if getattr(self, attr) is None:
             t0 = time.perf_counter()
-            opts = dict(self._warm_opts if warm else self._base, **self._derivatives)
-            solver = ca.nlpsol(f"gait_{'warm' if warm else 'cold'}", "ipopt",
-                               self._nlp_function, opts)
+            base = {"warm": self._warm_opts, "retry": self._retry_opts, "cold": self._base}[kind]
+            solver = ca.nlpsol(f"gait_{kind}", "ipopt", self._nlp_function,
+                               dict(base, **self._derivatives))
             if not self._derivatives:
                 # the second instance reuses the first one's derivative Functions: the SX
                 # Hessian of the Lagrangian is most of an instance's build (2.8 s -> 0.26 s)
@@ -177,12 +188,15 @@ class GaitSolver:
             self._g_fun = ca.Function("g", [d["x"], d["p"]], [d["g"]])
         return np.asarray(self._g_fun(x, params)).reshape(-1)
 
-    def solve(self, params, x0, lam_x0=None, lam_g0=None, bounds=None) -> SolveResult:
+    def solve(self, params, x0, lam_x0=None, lam_g0=None, bounds=None,
+              retry: bool = False) -> SolveResult:
         """Solve at ``params`` = (v_target m/s, slope rad) from primal guess ``x0``; with
         multipliers ``lam_x0``/``lam_g0`` the warm instance is used. ``bounds``: (lbx, ubx)
-        (n_x,) each, in place of the layout's variable bounds (a staged seed)."""
+        (n_x,) each, in place of the layout's variable bounds (a staged seed). ``retry``: a
+        restart without multipliers from a neighbour's primal point, capped at
+        ``retry_max_iter`` iterations."""
         warm = lam_x0 is not None and lam_g0 is not None
-        solver = self._instance(warm)
+        solver = self._instance(warm, retry and not warm and self._retry_capped)
         params = np.asarray(params, float)
         lbx, ubx = bounds if bounds is not None else (self.lbx, self.ubx)
         args = dict(x0=x0, p=params, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)

@@ -13,6 +13,7 @@ used.
 from __future__ import annotations
 
 import json
+import multiprocessing
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,6 +55,9 @@ def generate_library(run_path, output, *, overrides: list[str] | None = None,
     model = load_model(model_path)
     model_yaml = Path(model_path).read_text()
     config_json = cfg.to_json()
+    if cfg.library.workers > 1 and "fork" not in multiprocessing.get_all_start_methods():
+        raise ConfigError.single(run_path, "library.workers", "worker processes are forked, and "
+                                 "this platform cannot fork", cfg.library.workers, "1")
     try:
         builder = LibraryBuilder(model, cfg, progress)
     except ReductionError as exc:

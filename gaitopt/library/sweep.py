@@ -8,11 +8,20 @@ with IPOPT's status and the chain continues from its last good gait. Further slo
 continuation in slope from the seed gait. Every solved gait is re-checked without the solver
 (:mod:`gaitopt.verify.checks`) and enters the library only if the solver succeeded *and* the checks
 pass.
+
+Each slope's seed is solved first (each from the previous slope's seed); the chains are then
+independent tasks. With ``library.workers`` > 1 they run in forked worker processes, which inherit
+the built NLP and solver and send their progress events and gaits back through a queue; the parent
+process reports them and checkpoints as they arrive, exactly as for chains run in turn.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import multiprocessing
+import queue as queue_module
 import time
+import traceback
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -79,15 +88,18 @@ class LibraryBuilder:
         self._total = 0
 
     # ---------------------------------------------------------------------------- one gait
-    def solve(self, speed: float, slope: float, warm: Gait | None = None) -> Gait:
-        """Solve one gait and check it. ``warm``: a neighbouring gait to start from."""
+    def solve(self, speed: float, slope: float, warm: Gait | None = None,
+              retry: bool = False) -> Gait:
+        """Solve one gait and check it. ``warm``: a neighbouring gait to start from;
+        ``retry``: ``warm`` is a primal point restarted after a failed warm start (IPOPT's
+        iterations capped at ``solver.retry_max_iter``)."""
         if warm is None:
             x0 = seed_guess(self.nlp, speed, slope)
             res = self.solver.solve([speed, slope], x0)
         elif self.cfg.solver.warm_start and warm.lam_x is not None:
             res = self.solver.solve([speed, slope], warm.x, warm.lam_x, warm.lam_g)
         else:  # primal point only, IPOPT's default start
-            res = self.solver.solve([speed, slope], warm.x)
+            res = self.solver.solve([speed, slope], warm.x, retry=retry)
         gait = unpack_gait(self.nlp, res)
         if res.succeeded:
             gait.residuals = self.checker.check(gait)
@@ -110,7 +122,7 @@ class LibraryBuilder:
         if not gait.accepted and warm is not None and warm.lam_x is not None:
             self._report("retry", gait, "retrying from the neighbour's primal point")
             primal = Gait(**{**warm.__dict__, "lam_x": None, "lam_g": None})
-            gait = self.solve(speed, slope, primal)
+            gait = self.solve(speed, slope, primal, retry=True)
         if gait.accepted or warm is None or depth >= self.cfg.library.max_retries:
             return gait
         mid = 0.5 * (warm.speed_target + speed) if warm.slope == slope else speed
@@ -188,6 +200,7 @@ class LibraryBuilder:
         result = SweepResult(build_time_s=self.build_time_s)
         callback = on_gait or (lambda g: None)
         previous_seed = None
+        tasks = []   # (speeds to solve, slope, start gait): the independent chains
         for slope in slopes:
             key = (round(seed_v, 12), round(slope, 12))
             if key in have:
@@ -224,12 +237,87 @@ class LibraryBuilder:
                 start = seed
                 if reused:  # continue from the furthest finished gait of this chain
                     start = max(reused, key=lambda g: abs(g.speed_target - seed_v))
-                gaits, fails = self.chain(todo, slope, start, callback)
-                result.gaits.extend(gaits)
-                result.failures.extend(fails)
+                if todo:
+                    tasks.append((todo, slope, start))
+        if lib.workers > 1 and len(tasks) > 1:
+            chains = self._chains_in_workers(tasks, callback, lib.workers)
+        else:
+            chains = [self.chain(todo, slope, start, callback) for todo, slope, start in tasks]
+        for gaits, fails in chains:
+            result.gaits.extend(gaits)
+            result.failures.extend(fails)
         result.gaits.sort(key=lambda g: (g.slope, g.speed_target))
         result.wall_time_s = time.perf_counter() - t0
         return result
+
+
+    def _chains_in_workers(self, tasks, callback, workers: int):
+        """Run the chains ``tasks`` [(speeds, slope, start)] in up to ``workers`` forked
+        processes at once. Returns [(gaits, failures)] in the order of ``tasks``; events are
+        reported and ``callback`` is called here, in this process, as the workers' results
+        arrive. A worker's exception is raised here (with its traceback); on any exception or
+        interrupt the workers are terminated."""
+        ctx = multiprocessing.get_context("fork")
+        inbox = ctx.Queue()
+        out = [([], []) for _ in tasks]
+        waiting = list(range(len(tasks)))
+        running: dict[int, multiprocessing.Process] = {}
+        finished: set[int] = set()
+
+        def start_next():
+            while waiting and len(running) < workers:
+                i = waiting.pop(0)
+                proc = ctx.Process(target=self._worker, args=(i, tasks[i], inbox), daemon=True)
+                proc.start()
+                running[i] = proc
+
+        def handle(kind, i, payload):
+            if kind == "event":
+                if payload.kind in ("gait", "failure"):
+                    self._done += 1
+                self.progress(dataclasses.replace(payload, done=self._done, total=self._total))
+            elif kind == "item":
+                out[i][0 if isinstance(payload, Gait) else 1].append(payload)
+                callback(payload)
+            elif kind == "done":
+                finished.add(i)
+                running.pop(i).join()
+            else:
+                raise RuntimeError(f"the worker of chain {i} (slope {tasks[i][1]:g} rad, "
+                                   f"speeds {tasks[i][0]}) failed:\n{payload}")
+
+        try:
+            start_next()
+            while running:
+                try:
+                    handle(*inbox.get(timeout=0.5))
+                except queue_module.Empty:
+                    for i, proc in list(running.items()):
+                        if proc.exitcode is not None and i not in finished:
+                            raise RuntimeError(f"the worker of chain {i} exited with code "
+                                               f"{proc.exitcode} before finishing") from None
+                start_next()
+        finally:
+            for proc in running.values():
+                proc.terminate()
+                proc.join()
+            inbox.close()
+        return out
+
+    def _worker(self, i, task, inbox) -> None:
+        """A forked worker: run chain ``task`` and send its events, gaits and end to ``inbox``."""
+        todo, slope, start = task
+        try:
+            self.progress = lambda e: inbox.put(("event", i, e))
+            self.chain(todo, slope, start, lambda item: inbox.put(("item", i, item)))
+            inbox.put(("done", i, None))
+        except KeyboardInterrupt:
+            pass    # the parent, interrupted as well, checkpoints what it has received
+        except BaseException:
+            inbox.put(("error", i, traceback.format_exc()))
+        finally:
+            inbox.close()
+            inbox.join_thread()
 
 
 def _failure(g: Gait) -> Failure:

@@ -12,8 +12,10 @@ from gaitopt.errors import GaitoptError
 from gaitopt.library.generate import checkpoint_path, generate_library
 from gaitopt.library.interpolate import GaitLibrary, OutOfRange
 from gaitopt.library.io import LibraryFormatError, read_library, write_library
+from gaitopt.library.sweep import LibraryBuilder
 from gaitopt.model import load_model
 from gaitopt.numeric import call
+from gaitopt.runconfig import load_run_config
 
 ROOT = Path(__file__).resolve().parents[2]
 RUN = ROOT / "tests" / "data" / "rabbit_small.yaml"
@@ -315,3 +317,61 @@ def test_slope_continuation_gaits_pass_the_check(tmp_path):
     assert abs(-np.sin(0.05) * p[0] + np.cos(0.05) * p[1]) < 1e-6   # on the slope
     assert abs(p[1]) > 1e-3                                           # not on level ground
     assert sloped.objective > level.objective   # walking uphill costs more torque
+
+
+def test_a_restart_from_a_primal_point_is_capped_and_recorded_as_failed():
+    """``solver.retry_max_iter`` caps only the restart from a neighbour's primal point: a
+    restart that does not converge within it is a MAX_ITER failure with IPOPT's status, while
+    the same start in the cold instance runs on and converges."""
+    cfg = load_run_config(RUN, ["solver.retry_max_iter=3"])
+    b = LibraryBuilder(load_model(cfg.model_path(RUN)), cfg)
+    seed = b.solve(0.5, 0.0)
+    assert seed.accepted
+    far = type(seed)(**{**seed.__dict__, "lam_x": None, "lam_g": None})
+    capped = b.solve(0.52, 0.0, far, retry=True)
+    assert not capped.accepted and capped.status == "MAX_ITER"
+    assert capped.ipopt_status == "Maximum_Iterations_Exceeded"
+    assert capped.solve_stats["iterations"] == 3
+    full = b.solve(0.52, 0.0, far)
+    assert full.accepted and full.solve_stats["iterations"] > 3
+
+
+def _sweep(overrides, progress=None):
+    cfg = load_run_config(RUN, overrides)
+    b = LibraryBuilder(load_model(cfg.model_path(RUN)), cfg, progress)
+    items = []
+    return b.run(on_gait=items.append), items
+
+
+def test_chains_in_worker_processes_give_the_same_library():
+    """``library.workers: 2``: two slopes' four chains in forked workers give the same gaits, bit
+    for bit, as the chains run in turn; every gait reaches the checkpoint callback and the
+    progress count runs once through 1 … total."""
+    slopes = "library.slopes_rad=[0.0,0.03]"
+    serial, serial_items = _sweep([slopes])
+    events = []
+    parallel, items = _sweep([slopes, "library.workers=2"], events.append)
+    key = lambda g: (g.slope, g.speed_target)  # noqa: E731
+    assert [key(g) for g in parallel.gaits] == [key(g) for g in serial.gaits]
+    assert len(parallel.gaits) == 6 and not parallel.failures
+    for a, b in zip(serial.gaits, parallel.gaits):
+        assert a.objective == b.objective and np.array_equal(a.x, b.x)
+        assert a.residuals == b.residuals
+    assert sorted(map(key, items)) == sorted(map(key, serial_items))
+    done = [e.done for e in events if e.kind in ("gait", "failure")]
+    assert done == list(range(1, 7)) and all(e.total == 6 for e in events)
+
+
+def test_a_worker_error_reaches_the_parent(monkeypatch):
+    """An exception in a worker is raised in the parent with the worker's traceback (the forked
+    worker inherits the patched method)."""
+    real = LibraryBuilder._step
+
+    def failing(self, speed, slope, warm, depth):
+        if speed < 0.45:
+            raise FloatingPointError("planted in the worker")
+        return real(self, speed, slope, warm, depth)
+
+    monkeypatch.setattr(LibraryBuilder, "_step", failing)
+    with pytest.raises(RuntimeError, match="planted in the worker"):
+        _sweep(["library.workers=2"])

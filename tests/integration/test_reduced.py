@@ -172,3 +172,4 @@ def test_inertia_free_curvature_test_reaches_the_same_gait():
     assert free.objective == pytest.approx(plain.objective, rel=1e-6)
     assert free.step_length == pytest.approx(plain.step_length, rel=1e-5)
     assert np.abs(free.domains[0].q - plain.domains[0].q).max() < 1e-4
+

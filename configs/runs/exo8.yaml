@@ -42,8 +42,10 @@ checks:
 solver:
   # The seed solve is sensitive to IPOPT's path (rounding included): with gaitopt's defaults (no
   # row scaling, METIS order, merged subexpressions) it stops at 500 iterations or converges to a
-  # gait whose re-integration misses by 2.2 %; IPOPT's gradient-based scaling with MUMPS' own
-  # order on the unmerged expressions converges (169 iterations, ~24 s).
+  # gait whose re-integration misses by 2.2 %; IPOPT's gradient-based scaling on the unmerged
+  # expressions converges. With METIS' order it takes 137 iterations, 3.3-3.5 s; with MUMPS' own
+  # (AMF) 173 iterations, 13.6 s, 8.7 s of it in 37 factorisations of up to 0.5 s each while
+  # IPOPT regularises the Hessian by 1e5-1e12 (the same gaits, costs to 1e-7).
   nlp_scaling: gradient-based
-  pivot_order: auto
+  pivot_order: metis
   cse: false

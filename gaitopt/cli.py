@@ -197,7 +197,7 @@ def cmd_generate(args) -> int:
     print(_summary_table(sw.gaits, sw.failures))
     print(f"wrote {res.path}: {len(sw.gaits)} gaits accepted, {len(sw.failures)} failed"
           + (f", {res.resumed} reused from a checkpoint" if res.resumed else "")
-          + f" ({res.wall_time_s:.2f} s, NLP build {sw.build_time_s:.2f} s)")
+          + f" ({res.wall_time_s:.2f} s, NLP and IPOPT build {sw.build_time_s:.2f} s)")
     rc = EXIT_OK if res.all_accepted else EXIT_FAILED
     if args.verify and sw.gaits:
         rc = max(rc, _verify(res.path, None, args.verify_steps, args.eps))

@@ -144,6 +144,7 @@ class GaitSolver:
         self.lbg, self.ubg = nlp.constraints.lower(), nlp.constraints.upper()
         self._g_fun = None
         self.build_time_s = time.perf_counter() - t0
+        self.instance_build_time_s = 0.0   # the IPOPT instances' share of build_time_s
 
     @classmethod
     def from_config(cls, nlp: GaitNLP, s, **override) -> "GaitSolver":
@@ -180,6 +181,7 @@ class GaitSolver:
                                      "grad_f": solver.get_function("nlp_grad_f")}
             setattr(self, attr, solver)
             self.build_time_s += time.perf_counter() - t0
+            self.instance_build_time_s += time.perf_counter() - t0
         return getattr(self, attr)
 
     def constraint_values(self, x, params) -> np.ndarray:

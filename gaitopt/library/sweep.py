@@ -65,7 +65,7 @@ class Event:
 class SweepResult:
     gaits: list[Gait] = field(default_factory=list)
     failures: list[Failure] = field(default_factory=list)
-    build_time_s: float = 0.0
+    build_time_s: float = 0.0     # s: the NLP, its derivatives and the IPOPT instances
     wall_time_s: float = 0.0
 
 
@@ -248,8 +248,9 @@ class LibraryBuilder:
             result.failures.extend(fails)
         result.gaits.sort(key=lambda g: (g.slope, g.speed_target))
         result.wall_time_s = time.perf_counter() - t0
+        # the IPOPT instances are built at their first solve (in this process)
+        result.build_time_s = self.build_time_s + self.solver.instance_build_time_s
         return result
-
 
     def _chains_in_workers(self, tasks, callback, workers: int):
         """Run the chains ``tasks`` [(speeds, slope, start)] in up to ``workers`` forked

@@ -45,8 +45,9 @@ checks:
 solver:
   # The seed solve is sensitive to IPOPT's path (rounding included): with gaitopt's defaults (no
   # row scaling, METIS order, merged subexpressions) it stops at 500 iterations or converges to a
-  # gait whose re-integration misses by 2.2 %; IPOPT's gradient-based scaling with MUMPS' own
-  # order on the unmerged expressions converges (169 iterations, ~24 s).
+  # gait whose re-integration misses by 2.2 %; IPOPT's gradient-based scaling on the unmerged
+  # expressions converges. METIS' order (as exo8's): library 6.3 s instead of 10.5 s with MUMPS'
+  # own, the same gaits to 3e-7.
   nlp_scaling: gradient-based
-  pivot_order: auto
+  pivot_order: metis
   cse: false

@@ -1,5 +1,6 @@
 """A small rabbit library end to end: solve, check, HDF5, interpolation, failures, resume."""
 
+import os
 import shutil
 from pathlib import Path
 
@@ -12,7 +13,7 @@ from gaitopt.errors import GaitoptError
 from gaitopt.library.generate import checkpoint_path, generate_library
 from gaitopt.library.interpolate import GaitLibrary, OutOfRange
 from gaitopt.library.io import LibraryFormatError, read_library, write_library
-from gaitopt.library.sweep import LibraryBuilder
+from gaitopt.library.sweep import Event, LibraryBuilder
 from gaitopt.model import load_model
 from gaitopt.numeric import call
 from gaitopt.runconfig import load_run_config
@@ -343,14 +344,24 @@ def _sweep(overrides, progress=None):
     return b.run(on_gait=items.append), items
 
 
-def test_chains_in_worker_processes_give_the_same_library():
+def test_chains_in_worker_processes_give_the_same_library(monkeypatch):
     """``library.workers: 2``: two slopes' four chains in forked workers give the same gaits, bit
     for bit, as the chains run in turn; every gait reaches the checkpoint callback and the
     progress count runs once through 1 … total."""
     slopes = "library.slopes_rad=[0.0,0.03]"
     serial, serial_items = _sweep([slopes])
+    real = LibraryBuilder._worker
+
+    def worker(self, i, task, inbox):   # runs in the forked worker: reports its process id
+        inbox.put(("event", i, Event("retry", task[2].speed_target, task[1], "", 0, 0.0, False,
+                                     0, 0, f"pid {os.getpid()}")))
+        real(self, i, task, inbox)
+
+    monkeypatch.setattr(LibraryBuilder, "_worker", worker)
     events = []
     parallel, items = _sweep([slopes, "library.workers=2"], events.append)
+    pids = {e.message for e in events if e.message.startswith("pid ")}
+    assert len(pids) == 4 and f"pid {os.getpid()}" not in pids   # four chains, four workers
     key = lambda g: (g.slope, g.speed_target)  # noqa: E731
     assert [key(g) for g in parallel.gaits] == [key(g) for g in serial.gaits]
     assert len(parallel.gaits) == 6 and not parallel.failures

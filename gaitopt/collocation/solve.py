@@ -130,10 +130,9 @@ class GaitSolver:
                                         "ipopt.warm_start_slack_bound_push": warm_push,
                                         "ipopt.warm_start_slack_bound_frac": warm_push,
                                         "ipopt.warm_start_mult_bound_push": warm_push})
-        # a restart needs its own instance only if its cap differs from the cold one's
-        self._retry_capped = retry_max_iter is not None and retry_max_iter < max_iter
-        self._retry_opts = dict(base, **{"ipopt.max_iter": min(retry_max_iter or max_iter,
-                                                                max_iter)})
+        # a restart needs its own instance only if its cap is below the cold one's
+        self._retry_opts = (dict(base, **{"ipopt.max_iter": retry_max_iter})
+                            if retry_max_iter is not None and retry_max_iter < max_iter else None)
         t0 = time.perf_counter()
         self._nlp_function = nlp.nlp_dict(cse)
         self._cold = None
@@ -198,7 +197,7 @@ class GaitSolver:
         restart without multipliers from a neighbour's primal point, capped at
         ``retry_max_iter`` iterations."""
         warm = lam_x0 is not None and lam_g0 is not None
-        solver = self._instance(warm, retry and not warm and self._retry_capped)
+        solver = self._instance(warm, retry and not warm and self._retry_opts is not None)
         params = np.asarray(params, float)
         lbx, ubx = bounds if bounds is not None else (self.lbx, self.ubx)
         args = dict(x0=x0, p=params, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)

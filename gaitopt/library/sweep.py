@@ -263,7 +263,6 @@ class LibraryBuilder:
         out = [([], []) for _ in tasks]
         waiting = list(range(len(tasks)))
         running: dict[int, multiprocessing.Process] = {}
-        finished: set[int] = set()
 
         def start_next():
             while waiting and len(running) < workers:
@@ -281,7 +280,6 @@ class LibraryBuilder:
                 out[i][0 if isinstance(payload, Gait) else 1].append(payload)
                 callback(payload)
             elif kind == "done":
-                finished.add(i)
                 running.pop(i).join()
             else:
                 raise RuntimeError(f"the worker of chain {i} (slope {tasks[i][1]:g} rad, "
@@ -293,8 +291,8 @@ class LibraryBuilder:
                 try:
                     handle(*inbox.get(timeout=0.5))
                 except queue_module.Empty:
-                    for i, proc in list(running.items()):
-                        if proc.exitcode is not None and i not in finished:
+                    for i, proc in list(running.items()):   # still running: no "done" yet
+                        if proc.exitcode is not None:
                             raise RuntimeError(f"the worker of chain {i} exited with code "
                                                f"{proc.exitcode} before finishing") from None
                 start_next()

@@ -48,7 +48,10 @@ def run_variant(model, cfg, speeds, extra: dict):
     s._base.update(extra)
     if "ipopt.hessian_approximation" in extra:
         # no exact Hessian to share with a warm instance: build the cold instance directly
-        s._cold = ca.nlpsol("gait_cold", "ipopt", s._nlp_function, s._base)
+        # (compiled derivatives: the gradient and Jacobian still come from the library)
+        first = {k: v for k, v in s._derivatives.items() if k != "hess_lag"}
+        s._cold = ca.nlpsol("gait_cold", "ipopt", s._nlp_function,
+                            dict(s._base, **first, **s._oracle_opts))
     s._instance(False)
     build = time.perf_counter() - t0
     rows = []

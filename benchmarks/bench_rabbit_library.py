@@ -12,12 +12,15 @@ the contact and clearance constraints and checks every gait; the baseline does n
 Printed: build times; per-gait median wall time of cold solves (each from its initial guess) and
 of warm-started sweep steps; the ratios baseline / gaitopt; IPOPT's time in function evaluation
 versus its own linear algebra; and the wall time of the whole shipped library as a process
-(``gaitopt generate``: NLP build, solves, checks and the HDF5 file).
+(``gaitopt generate``: NLP build, solves, checks and the HDF5 file), three times in a fresh
+compiled-derivatives cache (the first run compiles, the others load) and three times with
+``solver.derivatives=symbolic`` (built in casadi at every run), with the ratio of the medians.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
@@ -51,6 +54,9 @@ def main() -> None:
     b.solver._instance(False)
     b.solver._instance(True)
     build_g = time.perf_counter() - t0
+    print(f"gaitopt derivatives: {b.solver.derivatives}"
+          + (f" ({'compiled now' if b.solver.compiled_now else 'loaded from'} "
+             f"{b.solver.compiled_library})" if b.solver.compiled_library else ""))
     cold, cold_eval, cold_it, gaits = [], [], [], {}
     for v in speeds:
         g = b.solve(v, model.slope)
@@ -99,14 +105,29 @@ def main() -> None:
     print(f"gaitopt IPOPT time: function evaluation {ev:.2f} s ({100 * ev / tot:.0f}%), linear "
           f"algebra and the rest {tot - ev:.2f} s ({100 * (tot - ev) / tot:.0f}%)")
     if not a.skip_process:
+        print()
         with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-m", "gaitopt.cli", "generate", str(RUN),
-                                   "-o", str(Path(tmp) / "rabbit.h5"), "--no-resume"],
-                                  capture_output=True, text=True)
-            wall = time.perf_counter() - t0
-        last = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else proc.stderr
-        print(f"whole shipped library as a process: {wall:.2f} s (exit {proc.returncode}): {last}")
+            env = dict(os.environ, GAITOPT_CACHE=str(Path(tmp) / "cache"))
+            walls = {}
+            for label, extra in (("compiled", []),
+                                 ("symbolic", ["--set", "solver.derivatives=symbolic"])):
+                for i in range(3 if label == "symbolic" else 4):
+                    t0 = time.perf_counter()
+                    proc = subprocess.run(
+                        [sys.executable, "-m", "gaitopt.cli", "generate", str(RUN), "-o",
+                         str(Path(tmp) / "rabbit.h5"), "--no-resume", *extra],
+                        capture_output=True, text=True, env=env)
+                    wall = time.perf_counter() - t0
+                    out = proc.stdout.strip()
+                    last = out.splitlines()[-1] if out else proc.stderr
+                    note = " (compiles)" if label == "compiled" and i == 0 else ""
+                    print(f"shipped library as a process, {label}{note}: {wall:.2f} s (exit "
+                          f"{proc.returncode}): {last}")
+                    if not note:
+                        walls.setdefault(label, []).append(wall)
+        cm, sm = med(walls["compiled"]), med(walls["symbolic"])
+        print(f"library process median: symbolic {sm:.2f} s, compiled (cached) {cm:.2f} s, "
+              f"ratio {sm / cm:.2f}x")
 
 
 if __name__ == "__main__":

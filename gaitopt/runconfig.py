@@ -173,6 +173,13 @@ class Solver(_Strict):
         "metis", description="MUMPS' fill-reducing order of the KKT system (IPOPT's "
         "mumps_pivot_order; 'auto' is MUMPS' own choice). Measured on the rabbit problem: "
         "METIS 236k factor entries and ~20 ms per iteration, auto (AMF) 325k and ~27 ms")
+    derivatives: Literal["symbolic", "compiled"] = Field(
+        "symbolic", description="symbolic: IPOPT evaluates f, g and their derivatives in "
+        "casadi's virtual machine, built at every run; compiled: the same Functions compiled to "
+        "C once (gcc -O0; the rabbit run: 13 s) into gaitopt's cache ($GAITOPT_CACHE, default "
+        "~/.cache/gaitopt), keyed by the NLP, so later runs load them instead of building them "
+        "(rabbit: 0.9 s -> 0.2 s) and compute the same values bit for bit (needs a C compiler; "
+        "without one the run says so and builds them symbolically)")
     cse: bool = Field(True, description="merge common subexpressions of the NLP (casadi's cse) "
                       "before IPOPT's derivatives are built: same values, smaller Hessian "
                       "(rabbit 609k -> 357k instructions; library 8.9 s -> 7.2 s)")

@@ -142,8 +142,8 @@ class Constraints:
     def violations(self, g) -> dict[str, float]:
         """Largest bound violation of each named block at constraint values ``g``."""
         g = np.asarray(g, float).reshape(-1)
-        out = {}
-        for name, off, lb, ub in zip(self.names, self.offsets, self.lb, self.ub):
-            v = g[off:off + lb.size]
-            out[name] = float(max(np.max(lb - v, initial=0.0), np.max(v - ub, initial=0.0)))
-        return out
+        if not self.names:
+            return {}
+        row_viol = np.maximum(np.maximum(self.lower() - g, g - self.upper()), 0.0)
+        worst = np.maximum.reduceat(row_viol, np.asarray(self.offsets))
+        return dict(zip(self.names, worst.tolist()))

@@ -83,6 +83,15 @@ class SolveResult:
 # IPOPT's mumps_pivot_order values (MUMPS ICNTL(7)); SCOTCH (3) is not in casadi's MUMPS
 _PIVOT_ORDER = {"amd": 0, "amf": 2, "pord": 4, "metis": 5, "qamd": 6, "auto": 7}
 
+# the compiled NLP's Functions: the oracle (x, p) -> (f, g), then IPOPT's derivatives
+_COMPILED = ("gait_nlp", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
+_COMPILED_FORMAT = "gait_nlp/1"   # part of the cache key: change it when _load_compiled's make does
+
+# gcc flags of the compiled NLP; no contraction of a*b+c into fused multiply-adds, so the
+# compiled code computes what casadi's virtual machine computes, operation for operation
+_COMPILE_FLAGS = ("-O0", "-ffp-contract=off")
+
+
 _EVAL_KEYS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad")
 
 
@@ -106,7 +115,7 @@ class GaitSolver:
                  warm_max_iter: int = 40, warm_push: float = 1e-3,
                  nlp_scaling: str = "none", pivot_order: str = "metis", cse: bool = True,
                  warm_watchdog_trigger: int = 1, neg_curv_test_tol: float = 0.0,
-                 retry_max_iter: int | None = None):
+                 retry_max_iter: int | None = None, derivatives: str = "symbolic"):
         self.nlp = nlp
         self.max_iter = max_iter
         base = {"ipopt.max_iter": max_iter, "ipopt.tol": tol,
@@ -133,17 +142,73 @@ class GaitSolver:
         # a restart needs its own instance only if its cap is below the cold one's
         self._retry_opts = (dict(base, **{"ipopt.max_iter": retry_max_iter})
                             if retry_max_iter is not None and retry_max_iter < max_iter else None)
+        if derivatives not in ("symbolic", "compiled"):
+            raise ValueError(f"derivatives must be 'symbolic' or 'compiled', not {derivatives!r}")
         t0 = time.perf_counter()
-        self._nlp_function = nlp.nlp_dict(cse)
         self._cold = None
         self._warm = None
         self._retry = None
         self._derivatives: dict = {}
+        self._oracle_opts: dict = {}
+        self.compiled_library = None      # path of the compiled NLP, when derivatives="compiled"
+        self.compiled_now = False         # True when this solver's build ran the C compiler
+        if derivatives == "compiled" and self._load_compiled(nlp, cse):
+            self.derivatives = "compiled"
+        else:
+            self.derivatives = "symbolic"
+            self._nlp_function = nlp.nlp_dict(cse)
         self.lbx, self.ubx = nlp.layout.lower(), nlp.layout.upper()
         self.lbg, self.ubg = nlp.constraints.lower(), nlp.constraints.upper()
         self._g_fun = None
         self.build_time_s = time.perf_counter() - t0
         self.instance_build_time_s = 0.0   # the IPOPT instances' share of build_time_s
+
+    def _load_compiled(self, nlp: GaitNLP, cse: bool) -> bool:
+        """``derivatives="compiled"``: f, g, grad f, the Jacobian of g and the Hessian of the
+        Lagrangian -- the Functions nlpsol builds itself -- as one shared library compiled once
+        into gaitopt's cache, keyed by the serialised NLP (so a cache hit builds no derivative
+        at all), evaluated by every IPOPT instance. The C code performs the virtual machine's
+        operations in its order (gcc -O0, no fused multiply-adds): the same values bit for bit,
+        the same iterates, the same gaits. False (and a message on stderr) when there is no C
+        compiler."""
+        import sys
+
+        from gaitopt.model.codegen import compiled_library, compiler
+
+        if compiler() is None:
+            print("gaitopt: solver.derivatives 'compiled' needs a C compiler (set $CC or install "
+                  "gcc); building them symbolically instead", file=sys.stderr, flush=True)
+            return False
+        raw = nlp.nlp_dict(cse=False)
+        key = "\0".join([_COMPILED_FORMAT, f"cse={cse}", ca.Function(
+            "nlp", [raw["x"], raw["p"]], [raw["f"], raw["g"]]).serialize()])
+
+        def make():
+            d = nlp.nlp_dict(cse)
+            fg = ca.Function(_COMPILED[0], [d["x"], d["p"]], [d["f"], d["g"]], ["x", "p"],
+                             ["f", "g"])
+            full = ca.nlpsol("gait_derivatives", "ipopt", d, self._base)
+            return [fg] + [full.get_function(name) for name in _COMPILED[1:]]
+
+        for attempt in range(2):
+            lib, self.compiled_now = compiled_library("gait_nlp", key, make,
+                                                      flags=_COMPILE_FLAGS)
+            try:
+                funs = [ca.external(name, str(lib)) for name in _COMPILED]
+                break
+            except RuntimeError:
+                if attempt:
+                    raise
+                # a damaged cache entry (the library is written atomically, but a disk can fail)
+                print(f"gaitopt: cannot load the cached {lib}; compiling it again",
+                      file=sys.stderr, flush=True)
+                lib.unlink(missing_ok=True)
+        self.compiled_library = lib
+        self._nlp_function = funs[0]
+        self._derivatives = dict(zip(("grad_f", "jac_g", "hess_lag"), funs[1:]))
+        # the oracle is compiled code: casadi cannot differentiate it for lam_p
+        self._oracle_opts = {"no_nlp_grad": True, "calc_lam_p": False}
+        return True
 
     @classmethod
     def from_config(cls, nlp: GaitNLP, s, **override) -> "GaitSolver":
@@ -154,7 +219,8 @@ class GaitSolver:
                   warm_max_iter=s.warm_max_iter, warm_push=s.warm_bound_push,
                   nlp_scaling=s.nlp_scaling, pivot_order=s.pivot_order, cse=s.cse,
                   warm_watchdog_trigger=s.warm_watchdog_trigger,
-                  neg_curv_test_tol=s.neg_curv_test_tol, retry_max_iter=s.retry_max_iter)
+                  neg_curv_test_tol=s.neg_curv_test_tol, retry_max_iter=s.retry_max_iter,
+                  derivatives=s.derivatives)
         kw.update(override)
         return cls(nlp, **kw)
 
@@ -171,7 +237,7 @@ class GaitSolver:
             t0 = time.perf_counter()
             base = {"warm": self._warm_opts, "retry": self._retry_opts, "cold": self._base}[kind]
             solver = ca.nlpsol(f"gait_{kind}", "ipopt", self._nlp_function,
-                               dict(base, **self._derivatives))
+                               dict(base, **self._derivatives, **self._oracle_opts))
             if not self._derivatives:
                 # the second instance reuses the first one's derivative Functions: the SX
                 # Hessian of the Lagrangian is most of an instance's build (2.8 s -> 0.26 s)
@@ -186,7 +252,8 @@ class GaitSolver:
     def constraint_values(self, x, params) -> np.ndarray:
         if self._g_fun is None:
             d = self._nlp_function
-            self._g_fun = ca.Function("g", [d["x"], d["p"]], [d["g"]])
+            self._g_fun = (ca.Function("g", [d["x"], d["p"]], [d["g"]]) if isinstance(d, dict)
+                           else (lambda x, p: d(x, p)[1]))
         return np.asarray(self._g_fun(x, params)).reshape(-1)
 
     def solve(self, params, x0, lam_x0=None, lam_g0=None, bounds=None,

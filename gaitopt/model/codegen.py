@@ -3,8 +3,11 @@
 ``compile_function(f)`` generates C for ``f`` (and everything it calls), compiles it with the
 system C compiler into ``$GAITOPT_CACHE`` (default ``~/.cache/gaitopt``) under a name derived from
 the SHA-256 of the source, the flags and the CasADi version, and returns ``casadi.external`` of it.
-A second call with the same Function finds the library and skips the compiler. Nothing in gaitopt
-requires a compiler: callers fall back only when they ask to (``required=False``).
+A second call with the same Function finds the library and skips the compiler.
+``compiled_library(name, key, make_functions)`` does the same for several Functions under a key the
+caller computes before building them, so a cache hit skips building them too (the gait NLP's
+derivatives, ``solver.derivatives: compiled``). Nothing in gaitopt requires a compiler: callers
+that compile say so and go on without it.
 """
 
 from __future__ import annotations
@@ -73,3 +76,70 @@ def compile_function(fun: ca.Function, *, flags: tuple[str, ...] = ("-O2",),
         print(f"gaitopt: compiled {name} in {time.perf_counter() - t0:.1f} s", file=sys.stderr,
               flush=True)
     return ca.external(name, str(lib))
+
+
+def compiled_library(name: str, key: str, make_functions, *, flags: tuple[str, ...] = ("-O0",),
+                     directory: Path | None = None,
+                     jobs: int | None = None) -> tuple[Path, bool]:
+    """Shared library of several Functions, cached under a key the caller computes *before* it
+    builds them (so a cache hit skips building them at all).
+
+    ``key``: text that determines the Functions (e.g. a serialised NLP and the casadi version);
+    ``make_functions()``: the Functions, called only on a cache miss. Each is generated into its
+    own C file and the files are compiled ``jobs`` at a time (default: the machine's cores),
+    largest first, then linked into
+    ``<cache>/<name>_<sha256(key, flags)[:16]>.so`` (written atomically). Returns (path, built):
+    ``built`` False when the library was already in the cache. Load a Function from it with
+    ``casadi.external(function_name, str(path))``."""
+    cc = compiler()
+    if cc is None:
+        raise GaitoptError(f"no C compiler found (set $CC or install gcc) to compile {name!r}")
+    directory = Path(directory) if directory else cache_dir()
+    digest = hashlib.sha256("\0".join([key, " ".join(flags), ca.__version__]).encode())
+    lib = directory / f"{name}_{digest.hexdigest()[:16]}.so"
+    if lib.exists():
+        return lib, False
+    import sys
+    import time
+
+    t0 = time.perf_counter()
+    funs = list(make_functions())
+    print(f"gaitopt: compiling {name} ({', '.join(f.name() for f in funs)}) to C once "
+          f"(cached in {directory})...", file=sys.stderr, flush=True)
+    jobs = jobs or os.cpu_count() or 1
+    with tempfile.TemporaryDirectory() as tmp:
+        objects, procs = [], []
+        for f in funs:
+            gen = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+            gen.add(f)
+            gen.generate(tmp + os.sep)
+            src, obj = Path(tmp, f"{f.name()}.c"), Path(tmp, f"{f.name()}.o")
+            objects.append(obj)
+            procs.append(([cc, "-c", "-fPIC", *flags, str(src), "-o", str(obj)], f.name(),
+                          src.stat().st_size))
+        procs.sort(key=lambda item: -item[2])   # the longest compile starts first
+        running: list = []
+        for cmd, fname, _ in procs:
+            running.append((subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True), fname))
+            if len(running) >= jobs:
+                _finish(running.pop(0), name)
+        while running:
+            _finish(running.pop(0), name)
+        out = Path(tmp, lib.name)
+        proc = subprocess.run([cc, "-shared", *map(str, objects), "-o", str(out), "-lm"],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise GaitoptError(f"linking {name} failed:\n{proc.stderr[-2000:]}")
+        partial = lib.with_name(lib.name + f".{os.getpid()}.part")
+        shutil.copyfile(out, partial)
+        os.replace(partial, lib)  # atomic: a concurrent reader never sees half a library
+    print(f"gaitopt: compiled {name} in {time.perf_counter() - t0:.1f} s", file=sys.stderr,
+          flush=True)
+    return lib, True
+
+
+def _finish(item, name: str) -> None:
+    proc, fname = item
+    err = proc.communicate()[1]
+    if proc.returncode != 0:
+        raise GaitoptError(f"compiling {fname} of {name} failed:\n{err[-2000:]}")

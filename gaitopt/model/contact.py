@@ -17,6 +17,8 @@ Rows of ``lam`` follow the contact's constraint list: for a point, its world ``x
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import casadi as ca
 import numpy as np
 
@@ -90,7 +92,18 @@ class ContactMode:
         self.ddq = ca.Function(f"ddq_{tag}", [qm, dqm, taum], [ddq], ["q", "dq", "tau"], ["ddq"])
         self.lam = ca.Function(f"lam_{tag}", [qm, dqm, taum], [lam], ["q", "dq", "tau"], ["lam"])
 
-        # Equivalent constrained dynamics, eq. (13)-(15) of the total energy shaping paper.
+    @cached_property
+    def ecd(self) -> ca.Function:
+        """Equivalent constrained dynamics, eq. (13)-(15) of the total energy shaping paper:
+        (q, dq) -> (M_lam, C_lam, N_lam, P), built on first use (it needs the Coriolis matrix,
+        most of a contact mode's build)."""
+        from gaitopt.model.dynamics import linsolve
+
+        m = self.model
+        n, c = m.n_q, self.n_c
+        qm, dqm = ca.MX.sym("q", n), ca.MX.sym("dq", n)
+        M = m.mass_matrix(qm)
+        A = self.A(qm)
         Minv_AT = linsolve(M, A.T)
         W = ca.inv(A @ Minv_AT)  # (c, c), c <= 3
         P = ca.MX.eye(n) - A.T @ W @ Minv_AT.T  # I - A^T W A M^-1  (M symmetric)
@@ -98,8 +111,8 @@ class ContactMode:
         Adot = ca.reshape(ca.jacobian(ca.vec(self.A(qm)), qm) @ dqm, c, n)  # dA/dt (c, n_q)
         C_lam = P @ C + A.T @ W @ Adot
         N_lam = P @ m.gravity_vector(qm)
-        self.ecd = ca.Function(f"ecd_{tag}", [qm, dqm], [M, C_lam, N_lam, P],
-                               ["q", "dq"], ["M_lam", "C_lam", "N_lam", "P"])
+        return ca.Function(f"ecd_{self.name}", [qm, dqm], [M, C_lam, N_lam, P],
+                           ["q", "dq"], ["M_lam", "C_lam", "N_lam", "P"])
 
     # ---------------------------------------------------------------------------- helpers
     def normal_tangent(self, lam, slope: float | None = None):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -111,6 +112,27 @@ def _float(where, key, text) -> float:
             from None
 
 
+def cmd_cache(args) -> int:
+    """List (``show``) or delete (``clear``) the compiled libraries in gaitopt's cache."""
+    from gaitopt.model.codegen import cache_dir
+
+    root = cache_dir()
+    libs = sorted(root.glob("*.so"), key=lambda f: f.stat().st_mtime)
+    total = sum(f.stat().st_size for f in libs)
+    if args.action == "show":
+        print(f"{root}: {len(libs)} compiled libraries, {total / 1e6:.1f} MB")
+        for f in libs:
+            st = f.stat()
+            when = time.strftime("%Y-%m-%d %H:%M", time.localtime(st.st_mtime))
+            print(f"  {f.name:<44} {st.st_size / 1e6:7.1f} MB  {when}")
+        return EXIT_OK
+    for f in libs:
+        f.unlink(missing_ok=True)
+    print(f"removed {len(libs)} compiled libraries ({total / 1e6:.1f} MB) from {root}; the next "
+          "run that needs one compiles it again")
+    return EXIT_OK
+
+
 def cmd_model_show(args) -> int:
     from gaitopt.model import load_model
     from gaitopt.model.report import model_report
@@ -141,8 +163,6 @@ class _Progress:
         self.t0 = None
 
     def __call__(self, e) -> None:
-        import time
-
         if self.t0 is None:
             self.t0 = time.perf_counter()
         done = min(e.done, e.total)
@@ -284,8 +304,6 @@ def _certificate_table(rows) -> str:
 
 def _verify(path, speeds, steps, eps, jacobian="variational") -> int:
     """Certify a library file (table on stdout, eigenvalue plot next to it)."""
-    import time
-
     from gaitopt.verify.controller import Gains
     from gaitopt.verify.report import plot_eigenvalues, verify_library
 
@@ -534,6 +552,14 @@ def build_parser() -> argparse.ArgumentParser:
     le.add_argument("--speeds", help="export only the gaits at these comma-separated speeds")
     le.add_argument("-o", "--output", type=Path)
     le.set_defaults(func=cmd_library_export)
+
+    cache = sub.add_parser("cache", help="compiled derivatives and flows in gaitopt's cache "
+                           "($GAITOPT_CACHE, default ~/.cache/gaitopt)")
+    csub = cache.add_subparsers(dest="action", required=True, parser_class=_Parser)
+    csub.add_parser("show", help="list the compiled libraries and their size").set_defaults(
+        func=cmd_cache)
+    csub.add_parser("clear", help="delete them (each is compiled again when next needed)"
+                    ).set_defaults(func=cmd_cache)
     return p
 
 

@@ -107,7 +107,9 @@ class GaitSolver:
     refactorises the KKT matrix until its inertia is right; > 0: the inertia-free curvature test
     of the computed direction, which skips most of those refactorisations);
     ``retry_max_iter``: iteration cap of a restart from a neighbour's primal point (``solve(...,
-    retry=True)``; default ``max_iter``).
+    retry=True)``; default ``max_iter``); ``derivatives``: "symbolic" (built in casadi) or
+    "compiled" (the same Functions compiled to C once and loaded from gaitopt's cache, see
+    :meth:`_load_compiled`; ``self.derivatives`` says which one is in use).
     All instances share one set of derivative Functions, built with the first."""
 
     def __init__(self, nlp: GaitNLP, *, max_iter: int = 500, tol: float = 1e-8,

@@ -68,3 +68,17 @@ def test_compiled_derivatives_without_a_compiler_say_so_and_build_symbolically(m
     assert "needs a C compiler" in capsys.readouterr().err
     g = b.solve(0.5, b.model.slope)
     assert g.accepted
+
+
+def test_cache_command_lists_and_clears_the_compiled_libraries(tmp_path, monkeypatch, capsys):
+    from gaitopt.cli import main
+
+    monkeypatch.setenv("GAITOPT_CACHE", str(tmp_path))
+    (tmp_path / "gait_nlp_0123456789abcdef.so").write_bytes(b"\0" * 2_000_000)
+    (tmp_path / "notes.txt").write_text("not a library: kept")
+    assert main(["cache", "show"]) == 0
+    out = capsys.readouterr().out
+    assert "1 compiled libraries, 2.0 MB" in out and "gait_nlp_0123456789abcdef.so" in out
+    assert main(["cache", "clear"]) == 0
+    assert "removed 1 compiled libraries (2.0 MB)" in capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]

@@ -24,9 +24,10 @@ transcription:
 solver:
   max_iter: 500
   tol: 1.0e-8
-  # warm starts begin at a barrier of 1e-6 (the default 1e-4): the reduced sweep's warm steps take
-  # 76 instead of 91 iterations in all (1e-8: 69; a 1e-5 bound push instead stalls two of them)
-  mu_init_warm: 1.0e-6
+  # warm starts begin at the barrier a converged solve ends with (the default 1e-4): at three
+  # slopes the warm steps take 256 iterations in all against 293 from 1e-6 (library 5.9 vs 6.4 s,
+  # the same 30 gaits to 2e-9 in q); a 1e-5 bound push instead stalls two of them
+  mu_init_warm: 1.0e-9
   # IPOPT's inertia-free curvature test: the cold seed needs 18 KKT factorisations instead of 36
   # (each ~4 ms); cold solves 0.71x the time, same optima (benchmarks/bench_ipopt_options.py)
   neg_curv_test_tol: 1.0e-12

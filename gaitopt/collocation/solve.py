@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from gaitopt.collocation.transcription import GaitNLP
+from gaitopt.errors import GaitoptError
 
 
 class SolveStatus(enum.Enum):
@@ -172,7 +173,7 @@ class GaitSolver:
         at all), evaluated by every IPOPT instance. The C code performs the virtual machine's
         operations in its order (gcc -O0, no fused multiply-adds): the same values bit for bit,
         the same iterates, the same gaits. False (and a message on stderr) when there is no C
-        compiler."""
+        compiler, when it fails or when the cache cannot be written."""
         import sys
 
         from gaitopt.model.codegen import compiled_library, compiler
@@ -193,8 +194,13 @@ class GaitSolver:
             return [fg] + [full.get_function(name) for name in _COMPILED[1:]]
 
         for attempt in range(2):
-            lib, self.compiled_now = compiled_library("gait_nlp", key, make,
-                                                      flags=_COMPILE_FLAGS)
+            try:
+                lib, self.compiled_now = compiled_library("gait_nlp", key, make,
+                                                          flags=_COMPILE_FLAGS)
+            except GaitoptError as exc:   # the compiler failed or the cache is not writable
+                print(f"gaitopt: {exc}\ngaitopt: building the derivatives symbolically instead",
+                      file=sys.stderr, flush=True)
+                return False
             try:
                 funs = [ca.external(name, str(lib)) for name in _COMPILED]
                 break

@@ -27,7 +27,11 @@ from gaitopt.errors import GaitoptError
 def cache_dir() -> Path:
     root = os.environ.get("GAITOPT_CACHE")
     path = Path(root) if root else Path.home() / ".cache" / "gaitopt"
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise GaitoptError(f"cannot use gaitopt's cache directory {path} (set $GAITOPT_CACHE to "
+                           f"another): {exc.strerror or exc}") from None
     return path
 
 
@@ -131,8 +135,13 @@ def compiled_library(name: str, key: str, make_functions, *, flags: tuple[str, .
         if proc.returncode != 0:
             raise GaitoptError(f"linking {name} failed:\n{proc.stderr[-2000:]}")
         partial = lib.with_name(lib.name + f".{os.getpid()}.part")
-        shutil.copyfile(out, partial)
-        os.replace(partial, lib)  # atomic: a concurrent reader never sees half a library
+        try:
+            shutil.copyfile(out, partial)
+            os.replace(partial, lib)  # atomic: a concurrent reader never sees half a library
+        except OSError as exc:
+            partial.unlink(missing_ok=True)
+            raise GaitoptError(f"cannot write {lib} into gaitopt's cache (set $GAITOPT_CACHE to "
+                               f"another directory): {exc.strerror or exc}") from None
     print(f"gaitopt: compiled {name} in {time.perf_counter() - t0:.1f} s", file=sys.stderr,
           flush=True)
     return lib, True

@@ -82,3 +82,15 @@ def test_cache_command_lists_and_clears_the_compiled_libraries(tmp_path, monkeyp
     assert main(["cache", "clear"]) == 0
     assert "removed 1 compiled libraries (2.0 MB)" in capsys.readouterr().out
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+
+
+def test_compiled_derivatives_with_an_unusable_cache_say_so_and_build_symbolically(
+        tmp_path, monkeypatch, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    monkeypatch.setenv("GAITOPT_CACHE", str(blocker / "cache"))
+    b = _builder("solver.derivatives=compiled")
+    err = capsys.readouterr().err
+    assert b.solver.derivatives == "symbolic"
+    assert f"cannot use gaitopt's cache directory {blocker / 'cache'}" in err
+    assert "building the derivatives symbolically instead" in err

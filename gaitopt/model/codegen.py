@@ -74,12 +74,23 @@ def compile_function(fun: ca.Function, *, flags: tuple[str, ...] = ("-O2",),
                                    "-lm"], capture_output=True, text=True)
             if proc.returncode != 0:
                 raise GaitoptError(f"compiling {name} failed:\n{proc.stderr[-2000:]}")
-            partial = lib.with_name(lib.name + f".{os.getpid()}.part")
-            shutil.copyfile(out, partial)
-            os.replace(partial, lib)  # atomic: a concurrent reader never sees half a library
+            _install(out, lib)
         print(f"gaitopt: compiled {name} in {time.perf_counter() - t0:.1f} s", file=sys.stderr,
               flush=True)
     return ca.external(name, str(lib))
+
+
+def _install(built: Path, lib: Path) -> None:
+    """Copy a freshly built library into the cache atomically: a concurrent reader never sees
+    half a library, and a failed copy leaves nothing behind."""
+    partial = lib.with_name(lib.name + f".{os.getpid()}.part")
+    try:
+        shutil.copyfile(built, partial)
+        os.replace(partial, lib)
+    except OSError as exc:
+        partial.unlink(missing_ok=True)
+        raise GaitoptError(f"cannot write {lib} into gaitopt's cache (set $GAITOPT_CACHE to "
+                           f"another directory): {exc.strerror or exc}") from None
 
 
 def compiled_library(name: str, key: str, make_functions, *, flags: tuple[str, ...] = ("-O0",),
@@ -123,25 +134,23 @@ def compiled_library(name: str, key: str, make_functions, *, flags: tuple[str, .
                           src.stat().st_size))
         procs.sort(key=lambda item: -item[2])   # the longest compile starts first
         running: list = []
-        for cmd, fname, _ in procs:
-            running.append((subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True), fname))
-            if len(running) >= jobs:
+        try:
+            for cmd, fname, _ in procs:
+                running.append((subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True), fname))
+                if len(running) >= jobs:
+                    _finish(running.pop(0), name)
+            while running:
                 _finish(running.pop(0), name)
-        while running:
-            _finish(running.pop(0), name)
+        finally:   # a failed (or interrupted) compile leaves no compiler running
+            for proc, _ in running:
+                proc.kill()
+                proc.wait()
         out = Path(tmp, lib.name)
         proc = subprocess.run([cc, "-shared", *map(str, objects), "-o", str(out), "-lm"],
                               capture_output=True, text=True)
         if proc.returncode != 0:
             raise GaitoptError(f"linking {name} failed:\n{proc.stderr[-2000:]}")
-        partial = lib.with_name(lib.name + f".{os.getpid()}.part")
-        try:
-            shutil.copyfile(out, partial)
-            os.replace(partial, lib)  # atomic: a concurrent reader never sees half a library
-        except OSError as exc:
-            partial.unlink(missing_ok=True)
-            raise GaitoptError(f"cannot write {lib} into gaitopt's cache (set $GAITOPT_CACHE to "
-                               f"another directory): {exc.strerror or exc}") from None
+        _install(out, lib)
     print(f"gaitopt: compiled {name} in {time.perf_counter() - t0:.1f} s", file=sys.stderr,
           flush=True)
     return lib, True

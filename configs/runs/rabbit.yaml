@@ -38,7 +38,7 @@ solver:
   # three slopes (library.slopes_rad=[0, 0.05, -0.05]) the library takes 7.3 s instead of 14.7 s
   retry_max_iter: 100
   # IPOPT's Functions compiled to C once (13 s at the first run) and loaded from the cache after
-  # it: the library process takes 1.3 s instead of 2.1 s, the same gaits bit for bit
+  # it: the library process takes 1.15 s instead of 1.85 s, the same gaits bit for bit
   derivatives: compiled
 library:
   speeds_mps: [0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85, 0.95, 1.05]

@@ -205,12 +205,14 @@ class GaitSolver:
                 funs = [ca.external(name, str(lib)) for name in _COMPILED]
                 break
             except RuntimeError:
-                if attempt:
-                    raise
                 # a damaged cache entry (the library is written atomically, but a disk can fail)
+                lib.unlink(missing_ok=True)
+                if attempt:
+                    print(f"gaitopt: cannot load the library just compiled ({lib}); building "
+                          "the derivatives symbolically instead", file=sys.stderr, flush=True)
+                    return False
                 print(f"gaitopt: cannot load the cached {lib}; compiling it again",
                       file=sys.stderr, flush=True)
-                lib.unlink(missing_ok=True)
         self.compiled_library = lib
         self._nlp_function = funs[0]
         self._derivatives = dict(zip(("grad_f", "jac_g", "hess_lag"), funs[1:]))

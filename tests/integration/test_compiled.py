@@ -1,12 +1,16 @@
 """``solver.derivatives: compiled``: the NLP's Functions compiled to C once and loaded from the
 cache give casadi's own values and the same gaits; without a compiler the run says so."""
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gaitopt.collocation.seed import seed_guess
+from gaitopt.library.io import read_library
 from gaitopt.library.sweep import LibraryBuilder
 from gaitopt.model import load_model
 from gaitopt.model.codegen import compiler
@@ -58,6 +62,21 @@ def test_compiled_derivatives_match_casadi_and_give_the_same_gaits(tmp_path, mon
     assert not again.solver.compiled_now
     assert again.solver.compiled_library == comp.solver.compiled_library
     assert len(list(tmp_path.glob("*.so"))) == 1
+    # a damaged cache entry is reported and compiled again, by a new process (this one has the
+    # library mapped: the dynamic loader would hand back the loaded copy)
+    damaged = tmp_path / "damaged"
+    damaged.write_bytes(b"not a shared library")
+    damaged.replace(again.solver.compiled_library)
+    out = tmp_path / "one.h5"
+    proc = subprocess.run(
+        [sys.executable, "-m", "gaitopt.cli", "generate", str(RUN), "-o", str(out), "--set",
+         "solver.derivatives=compiled", "--set", "library.speeds_mps=[0.5]"],
+        capture_output=True, text=True, env=dict(os.environ, GAITOPT_CACHE=str(tmp_path)))
+    assert proc.returncode == 0, proc.stderr
+    assert f"cannot load the cached {again.solver.compiled_library}; compiling it again" \
+        in proc.stderr
+    assert "compiled gait_nlp in" in proc.stderr
+    np.testing.assert_array_equal(read_library(out).gaits[0].domains[0].q, a0.domains[0].q)
 
 
 def test_compiled_derivatives_without_a_compiler_say_so_and_build_symbolically(monkeypatch,

@@ -119,8 +119,6 @@ def compiled_library(name: str, key: str, make_functions, *, flags: tuple[str, .
 
     t0 = time.perf_counter()
     funs = list(make_functions())
-    print(f"gaitopt: compiling {name} ({', '.join(f.name() for f in funs)}) to C once "
-          f"(cached in {directory})...", file=sys.stderr, flush=True)
     jobs = jobs or os.cpu_count() or 1
     with tempfile.TemporaryDirectory() as tmp:
         objects, procs = [], []
@@ -132,6 +130,10 @@ def compiled_library(name: str, key: str, make_functions, *, flags: tuple[str, .
             objects.append(obj)
             procs.append(([cc, "-c", "-fPIC", *flags, str(src), "-o", str(obj)], f.name(),
                           src.stat().st_size))
+        size = sum(item[2] for item in procs) / 1e6
+        print(f"gaitopt: compiling {name} ({', '.join(f.name() for f in funs)}: {size:.1f} MB "
+              f"of C) once with {' '.join(flags)} on {jobs} cores, cached in {directory} ...",
+              file=sys.stderr, flush=True)
         procs.sort(key=lambda item: -item[2])   # the longest compile starts first
         running: list = []
         try:

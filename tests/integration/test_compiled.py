@@ -103,6 +103,7 @@ def test_cache_command_lists_and_clears_the_compiled_libraries(tmp_path, monkeyp
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
 
 
+@pytest.mark.skipif(compiler() is None, reason="no C compiler on this machine")
 def test_compiled_derivatives_with_an_unusable_cache_say_so_and_build_symbolically(
         tmp_path, monkeypatch, capsys):
     blocker = tmp_path / "a_file"

@@ -84,8 +84,10 @@ class SolveResult:
 # IPOPT's mumps_pivot_order values (MUMPS ICNTL(7)); SCOTCH (3) is not in casadi's MUMPS
 _PIVOT_ORDER = {"amd": 0, "amf": 2, "pord": 4, "metis": 5, "qamd": 6, "auto": 7}
 
-# the compiled NLP's Functions: the oracle (x, p) -> (f, g), then IPOPT's derivatives
-_COMPILED = ("gait_nlp", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
+# IPOPT's derivative Functions: nlpsol option -> the name nlpsol gives the Function it builds
+# (shared by the instances, and what the compiled library exports next to its oracle)
+_DERIVATIVES = {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_hess_l"}
+_ORACLE = "gait_nlp"   # the compiled NLP's (x, p) -> (f, g)
 _COMPILED_FORMAT = "gait_nlp/1"   # part of the cache key: change it when _load_compiled's make does
 
 # gcc flags of the compiled NLP; no contraction of a*b+c into fused multiply-adds, so the
@@ -188,10 +190,9 @@ class GaitSolver:
 
         def make():
             d = nlp.nlp_dict(cse)
-            fg = ca.Function(_COMPILED[0], [d["x"], d["p"]], [d["f"], d["g"]], ["x", "p"],
-                             ["f", "g"])
+            fg = ca.Function(_ORACLE, [d["x"], d["p"]], [d["f"], d["g"]], ["x", "p"], ["f", "g"])
             full = ca.nlpsol("gait_derivatives", "ipopt", d, self._base)
-            return [fg] + [full.get_function(name) for name in _COMPILED[1:]]
+            return [fg] + [full.get_function(name) for name in _DERIVATIVES.values()]
 
         for attempt in range(2):
             try:
@@ -202,7 +203,9 @@ class GaitSolver:
                       file=sys.stderr, flush=True)
                 return False
             try:
-                funs = [ca.external(name, str(lib)) for name in _COMPILED]
+                oracle = ca.external(_ORACLE, str(lib))
+                derivatives = {opt: ca.external(name, str(lib))
+                               for opt, name in _DERIVATIVES.items()}
                 break
             except RuntimeError:
                 # a damaged cache entry (the library is written atomically, but a disk can fail)
@@ -214,8 +217,8 @@ class GaitSolver:
                 print(f"gaitopt: cannot load the cached {lib}; compiling it again",
                       file=sys.stderr, flush=True)
         self.compiled_library = lib
-        self._nlp_function = funs[0]
-        self._derivatives = dict(zip(("grad_f", "jac_g", "hess_lag"), funs[1:]))
+        self._nlp_function = oracle
+        self._derivatives = derivatives
         # the oracle is compiled code: casadi cannot differentiate it for lam_p
         self._oracle_opts = {"no_nlp_grad": True, "calc_lam_p": False}
         return True
@@ -251,9 +254,8 @@ class GaitSolver:
             if not self._derivatives:
                 # the second instance reuses the first one's derivative Functions: the SX
                 # Hessian of the Lagrangian is most of an instance's build (2.8 s -> 0.26 s)
-                self._derivatives = {"hess_lag": solver.get_function("nlp_hess_l"),
-                                     "jac_g": solver.get_function("nlp_jac_g"),
-                                     "grad_f": solver.get_function("nlp_grad_f")}
+                self._derivatives = {opt: solver.get_function(name)
+                                     for opt, name in _DERIVATIVES.items()}
             setattr(self, attr, solver)
             self.build_time_s += time.perf_counter() - t0
             self.instance_build_time_s += time.perf_counter() - t0

@@ -43,3 +43,6 @@ solver:
 library:
   speeds_mps: [0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85, 0.95, 1.05]
   seed_speed_mps: 0.55
+  # warm steps start from the secant through the chain's last two gaits (the schema default):
+  # 56 warm iterations instead of 63; at three slopes one retry instead of six (2.5 vs 5.5 s)
+  predictor: secant

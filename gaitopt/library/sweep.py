@@ -2,7 +2,9 @@
 
 The NLP is built once. One seed gait is solved from the task-space initial guess at the seed speed;
 from it two independent *chains* walk up and down the speed list, each gait warm-started from its
-neighbour (primal and dual). When a step fails, intermediate speeds are tried (bisection, up to
+neighbour (primal and dual); from a chain's third gait on, with ``library.predictor: secant``, the
+primal start is the secant through its last two gaits (a predictor-corrector continuation; if
+that start fails, the step is solved from the neighbour itself). When a step fails, intermediate speeds are tried (bisection, up to
 ``max_retries`` levels) before the speed is given up; a given-up speed is recorded as a failure
 with IPOPT's status and the chain continues from its last good gait. Further slopes are reached by
 continuation in slope from the seed gait. Every solved gait is re-checked without the solver
@@ -115,9 +117,16 @@ class LibraryBuilder:
                             st.get("iterations", 0), st.get("wall_time_s", 0.0), gait.accepted,
                             self._done, self._total, message or gait.reason))
 
-    def _step(self, speed, slope, warm: Gait | None, depth: int) -> Gait:
+    def _step(self, speed, slope, warm: Gait | None, depth: int,
+              guess: Gait | None = None) -> Gait:
         """Solve at ``speed`` from ``warm``; on failure restart from the neighbour's primal point
-        with the cold solver, then bisect towards ``speed``."""
+        with the cold solver, then bisect towards ``speed``. ``guess``: a predicted start
+        (:func:`secant_guess`) tried first; if it fails, the steps above start from ``warm``."""
+        if guess is not None:
+            gait = self.solve(speed, slope, guess)
+            if gait.accepted:
+                return gait
+            self._report("retry", gait, "retrying from the neighbour's solution")
         gait = self.solve(speed, slope, warm)
         if not gait.accepted and warm is not None and warm.lam_x is not None:
             self._report("retry", gait, "retrying from the neighbour's primal point")
@@ -166,13 +175,16 @@ class LibraryBuilder:
         """Continuation from ``start`` through ``speeds`` (in order): an independent task."""
         callback = callback or (lambda g: None)
         gaits, failures = [], []
-        last = start
+        last, prev = start, None
+        secant = self.cfg.library.predictor == "secant"
         for v in speeds:
-            g = self._step(v, slope, last, 0)
+            guess = (secant_guess(prev, last, v, self.solver.lbx, self.solver.ubx)
+                     if secant and prev is not None else None)
+            g = self._step(v, slope, last, 0, guess)
             self._done += 1
             if g.accepted:
                 gaits.append(g)
-                last = g
+                prev, last = last, g
                 callback(g)
                 self._report("gait", g)
             else:
@@ -317,6 +329,18 @@ class LibraryBuilder:
         finally:
             inbox.close()
             inbox.join_thread()
+
+
+def secant_guess(prev: Gait, last: Gait, speed: float, lbx=None, ubx=None) -> Gait:
+    """The predictor of a continuation step: ``last``'s primal vector extrapolated linearly in
+    the target speed through ``prev`` and ``last`` (same slope), x = x_l + r (x_l - x_p),
+    r = (v - v_l) / (v_l - v_p), clipped to the variable bounds ``lbx``/``ubx`` (n_x,) when
+    given; the multipliers are ``last``'s. Returns a copy of ``last`` carrying that start."""
+    r = (speed - last.speed_target) / (last.speed_target - prev.speed_target)
+    x = np.asarray(last.x, float) + r * (np.asarray(last.x, float) - np.asarray(prev.x, float))
+    if lbx is not None:
+        x = np.clip(x, lbx, ubx)
+    return Gait(**{**last.__dict__, "x": x})
 
 
 def _failure(g: Gait) -> Failure:

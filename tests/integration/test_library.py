@@ -378,11 +378,57 @@ def test_a_worker_error_reaches_the_parent(monkeypatch):
     worker inherits the patched method)."""
     real = LibraryBuilder._step
 
-    def failing(self, speed, slope, warm, depth):
+    def failing(self, speed, slope, warm, depth, guess=None):
         if speed < 0.45:
             raise FloatingPointError("planted in the worker")
-        return real(self, speed, slope, warm, depth)
+        return real(self, speed, slope, warm, depth, guess)
 
     monkeypatch.setattr(LibraryBuilder, "_step", failing)
     with pytest.raises(RuntimeError, match="planted in the worker"):
         _sweep(["library.workers=2"])
+
+
+def test_secant_predictor_starts_the_warm_steps_and_falls_back_when_its_start_fails(monkeypatch):
+    """``library.predictor: secant``: the chain 0.5 -> 0.55 -> 0.6 m/s starts its second warm
+    step from the extrapolation of its last two gaits (what IPOPT receives) and finds the gaits
+    the plain neighbour start finds (to IPOPT's tolerance); a predicted start that fails (NaN in
+    it: IPOPT stops at once) is reported and the step is solved from the neighbour instead, to
+    the same gait bit for bit."""
+    from gaitopt.library import sweep
+
+    speeds = ["library.speeds_mps=[0.5,0.55,0.6]", "library.seed_speed_mps=0.5"]
+    plain, _ = _sweep(speeds + ["library.predictor=none"])
+    starts, bounds = [], []
+    real_solve = LibraryBuilder.solve
+
+    def spy(self, speed, slope, warm=None, retry=False):
+        starts.append((speed, None if warm is None else np.array(warm.x)))
+        bounds.append((self.solver.lbx, self.solver.ubx))
+        return real_solve(self, speed, slope, warm, retry)
+
+    monkeypatch.setattr(LibraryBuilder, "solve", spy)
+    pred, _ = _sweep(speeds)
+    assert [v for v, _ in starts] == [0.5, 0.55, 0.6] and not pred.failures
+    g50, g55 = pred.gaits[0], pred.gaits[1]
+    expect = np.clip(2.0 * g55.x - g50.x, *bounds[2])
+    np.testing.assert_allclose(starts[2][1], expect, rtol=0, atol=1e-12)
+    assert not np.allclose(starts[2][1], g55.x)
+    for a, b in zip(plain.gaits, pred.gaits):
+        assert b.accepted and abs(a.objective - b.objective) <= 1e-8 * abs(a.objective)
+        for da, db in zip(a.domains, b.domains):
+            np.testing.assert_allclose(db.q, da.q, atol=1e-6)
+
+    def broken(prev, last, speed, lbx=None, ubx=None):
+        return sweep.Gait(**{**last.__dict__, "x": np.full_like(last.x, np.nan)})
+
+    monkeypatch.setattr(LibraryBuilder, "solve", real_solve)
+    monkeypatch.setattr(sweep, "secant_guess", broken)
+    events = []
+    fallback, _ = _sweep(speeds, events.append)
+    retry = [e for e in events if e.kind == "retry"]
+    assert len(retry) == 1 and retry[0].speed == 0.6
+    assert retry[0].message == "retrying from the neighbour's solution"
+    assert retry[0].status != "SUCCEEDED" and not fallback.failures
+    g_plain = plain.gaits[2]
+    assert np.array_equal(fallback.gaits[2].x, g_plain.x)
+

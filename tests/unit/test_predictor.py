@@ -1,0 +1,34 @@
+"""The continuation predictor of a sweep's warm steps (``library.predictor: secant``)."""
+
+import numpy as np
+
+from gaitopt.library.gait import Gait
+from gaitopt.library.sweep import secant_guess
+
+
+def _gait(speed, x, lam):
+    return Gait(model_name="m", model_hash="h", coordinates=["q"], speed_target=speed, slope=0.0,
+                v_d=np.nan, domains=[], step_length=0.0, objective=0.0, status="SUCCEEDED",
+                ipopt_status="Solve_Succeeded", x=np.asarray(x, float),
+                lam_x=np.asarray(lam, float), lam_g=np.asarray(lam, float) + 1)
+
+
+def test_secant_is_exact_for_a_solution_linear_in_speed_and_keeps_the_last_multipliers():
+    """x(v) = a + b v through gaits at 0.3 and 0.45 m/s predicts x(0.7) exactly (r = 5/3, not
+    1), the multipliers and metadata are the last gait's, the inputs are not modified."""
+    a, b = np.array([0.1, -2.0, 3.0]), np.array([1.0, 0.5, -4.0])
+    prev, last = _gait(0.3, a + 0.3 * b, [1, 2, 3]), _gait(0.45, a + 0.45 * b, [4, 5, 6])
+    x_last = last.x.copy()
+    g = secant_guess(prev, last, 0.7)
+    np.testing.assert_allclose(g.x, a + 0.7 * b, rtol=0, atol=1e-14)
+    assert g.lam_x is last.lam_x and g.lam_g is last.lam_g and g.speed_target == 0.45
+    assert np.array_equal(last.x, x_last)
+    # going down the chain extrapolates the other way
+    down = secant_guess(last, prev, 0.1)
+    np.testing.assert_allclose(down.x, a + 0.1 * b, rtol=0, atol=1e-14)
+
+
+def test_secant_is_clipped_to_the_variable_bounds():
+    prev, last = _gait(0.5, [0.0, 0.0, 0.0], [0, 0, 0]), _gait(0.6, [0.9, -0.9, 0.1], [0, 0, 0])
+    g = secant_guess(prev, last, 0.7, lbx=np.full(3, -1.0), ubx=np.full(3, 1.0))
+    np.testing.assert_allclose(g.x, [1.0, -1.0, 0.2])

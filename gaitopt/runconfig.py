@@ -205,12 +205,12 @@ class Library(_Strict):
         "run's by k/seed_stages, every stage starting from the last one's solution")
     predictor: Literal["secant", "none"] = Field(
         "secant", description="start of each warm step after a chain's first: 'secant' "
-        "extrapolates the primal solution linearly in speed from the chain's last two gaits "
-        "(the multipliers are the last gait's; if that start fails, the step is solved from the "
-        "last gait as with 'none'); 'none' starts from the last gait. Measured: rabbit 56 warm "
-        "iterations instead of 63, at three slopes one retry instead of six (library 2.5 s "
-        "instead of 5.5 s); exo_flatfoot 144 instead of 130 (one predicted start fails); the "
-        "same gaits to 4e-9")
+        "extrapolates the primal solution linearly in speed from the chain's last two gaits, "
+        "at most one last step beyond the last gait (the multipliers are the last gait's; if "
+        "that start fails, the step is solved from the last gait as with 'none'); 'none' starts "
+        "from the last gait. Measured: rabbit 56 warm iterations instead of 63, at three slopes "
+        "one retry instead of six (library 2.5 s instead of 5.5 s); exo_flatfoot 103 instead "
+        "of 130; the same gaits to 1e-7")
     workers: int = Field(
         1, ge=1, le=64, description="processes that run the sweep's chains at once (each "
         "slope's seed is solved first, in this process; then every chain up and down the speeds "

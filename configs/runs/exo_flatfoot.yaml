@@ -32,9 +32,6 @@ transcription:
 library:
   speeds_mps: [0.13, 0.15, 0.18, 0.20, 0.24, 0.29, 0.34]
   seed_speed_mps: 0.20
-  # each warm step from its neighbour: the secant predictor (the schema default) takes 144 warm
-  # iterations here instead of 130 (its 0.15 m/s start, extrapolated 1.5x the last step, fails)
-  predictor: none
 solver:
   # IPOPT's inertia-free curvature test instead of refactorising until the inertia is right:
   # library 7.4 s -> 5.0 s as a process, the same gaits to 6e-8 in q (README, Benchmarks)

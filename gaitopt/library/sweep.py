@@ -334,9 +334,12 @@ class LibraryBuilder:
 def secant_guess(prev: Gait, last: Gait, speed: float, lbx=None, ubx=None) -> Gait:
     """The predictor of a continuation step: ``last``'s primal vector extrapolated linearly in
     the target speed through ``prev`` and ``last`` (same slope), x = x_l + r (x_l - x_p),
-    r = (v - v_l) / (v_l - v_p), clipped to the variable bounds ``lbx``/``ubx`` (n_x,) when
-    given; the multipliers are ``last``'s. Returns a copy of ``last`` carrying that start."""
-    r = (speed - last.speed_target) / (last.speed_target - prev.speed_target)
+    r = min((v - v_l) / (v_l - v_p), 1): never further beyond ``last`` than the step just taken
+    (measured on exo_flatfoot: its 0.15 m/s start at r = 1.5 failed, capped at 1 it converges
+    and the warm steps take 103 iterations instead of 130 without a predictor). Clipped to the
+    variable bounds ``lbx``/``ubx`` (n_x,) when given; the multipliers are ``last``'s. Returns
+    a copy of ``last`` carrying that start."""
+    r = min((speed - last.speed_target) / (last.speed_target - prev.speed_target), 1.0)
     x = np.asarray(last.x, float) + r * (np.asarray(last.x, float) - np.asarray(prev.x, float))
     if lbx is not None:
         x = np.clip(x, lbx, ubx)

@@ -14,18 +14,25 @@ def _gait(speed, x, lam):
 
 
 def test_secant_is_exact_for_a_solution_linear_in_speed_and_keeps_the_last_multipliers():
-    """x(v) = a + b v through gaits at 0.3 and 0.45 m/s predicts x(0.7) exactly (r = 5/3, not
-    1), the multipliers and metadata are the last gait's, the inputs are not modified."""
+    """x(v) = a + b v through gaits at 0.3 and 0.45 m/s predicts x(0.55) exactly (r = 2/3), the
+    multipliers and metadata are the last gait's, the inputs are not modified."""
     a, b = np.array([0.1, -2.0, 3.0]), np.array([1.0, 0.5, -4.0])
     prev, last = _gait(0.3, a + 0.3 * b, [1, 2, 3]), _gait(0.45, a + 0.45 * b, [4, 5, 6])
     x_last = last.x.copy()
-    g = secant_guess(prev, last, 0.7)
-    np.testing.assert_allclose(g.x, a + 0.7 * b, rtol=0, atol=1e-14)
+    g = secant_guess(prev, last, 0.55)
+    np.testing.assert_allclose(g.x, a + 0.55 * b, rtol=0, atol=1e-14)
     assert g.lam_x is last.lam_x and g.lam_g is last.lam_g and g.speed_target == 0.45
     assert np.array_equal(last.x, x_last)
     # going down the chain extrapolates the other way
-    down = secant_guess(last, prev, 0.1)
-    np.testing.assert_allclose(down.x, a + 0.1 * b, rtol=0, atol=1e-14)
+    down = secant_guess(last, prev, 0.2)
+    np.testing.assert_allclose(down.x, a + 0.2 * b, rtol=0, atol=1e-14)
+
+
+def test_secant_reaches_at_most_one_last_step_beyond_the_last_gait():
+    """0.3 -> 0.45 m/s then 0.7 (r = 5/3): the start is the line's value at 0.6 (r = 1)."""
+    a, b = np.array([0.1, -2.0, 3.0]), np.array([1.0, 0.5, -4.0])
+    prev, last = _gait(0.3, a + 0.3 * b, [1, 2, 3]), _gait(0.45, a + 0.45 * b, [4, 5, 6])
+    np.testing.assert_allclose(secant_guess(prev, last, 0.7).x, a + 0.6 * b, rtol=0, atol=1e-14)
 
 
 def test_secant_is_clipped_to_the_variable_bounds():

@@ -2,10 +2,10 @@
 
 The NLP is built once. One seed gait is solved from the task-space initial guess at the seed speed;
 from it two independent *chains* walk up and down the speed list, each gait warm-started from its
-neighbour (primal and dual); from a chain's third gait on, with ``library.predictor: secant``, the
-primal start is the secant through its last two gaits (a predictor-corrector continuation; if
-that start fails, the step is solved from the neighbour itself). When a step fails, intermediate speeds are tried (bisection, up to
-``max_retries`` levels) before the speed is given up; a given-up speed is recorded as a failure
+neighbour (primal and dual); from a chain's second step on, with ``library.predictor: secant``,
+the primal start is the secant through its last two gaits (a predictor-corrector continuation;
+if that start fails, the step is solved from the neighbour itself). When a step fails,
+intermediate speeds are tried (bisection, up to ``max_retries`` levels) before the speed is given up; a given-up speed is recorded as a failure
 with IPOPT's status and the chain continues from its last good gait. Further slopes are reached by
 continuation in slope from the seed gait. Every solved gait is re-checked without the solver
 (:mod:`gaitopt.verify.checks`) and enters the library only if the solver succeeded *and* the checks
@@ -171,11 +171,13 @@ class LibraryBuilder:
         return Gait(**{**start.__dict__, "x": x, "lam_x": None, "lam_g": None})
 
     def chain(self, speeds: list[float], slope: float, start: Gait,
-              callback: Callable | None = None) -> tuple[list[Gait], list[Failure]]:
-        """Continuation from ``start`` through ``speeds`` (in order): an independent task."""
+              callback: Callable | None = None,
+              before: Gait | None = None) -> tuple[list[Gait], list[Failure]]:
+        """Continuation from ``start`` through ``speeds`` (in order): an independent task.
+        ``before``: the chain's gait before ``start`` (a resumed chain), for the predictor."""
         callback = callback or (lambda g: None)
         gaits, failures = [], []
-        last, prev = start, None
+        last, prev = start, before
         secant = self.cfg.library.predictor == "secant"
         for v in speeds:
             guess = (secant_guess(prev, last, v, self.solver.lbx, self.solver.ubx)
@@ -212,7 +214,7 @@ class LibraryBuilder:
         result = SweepResult(build_time_s=self.build_time_s)
         callback = on_gait or (lambda g: None)
         previous_seed = None
-        tasks = []   # (speeds to solve, slope, start gait): the independent chains
+        tasks = []   # (speeds to solve, slope, start gait, gait before it): independent chains
         for slope in slopes:
             key = (round(seed_v, 12), round(slope, 12))
             if key in have:
@@ -246,15 +248,16 @@ class LibraryBuilder:
                           if (round(v, 12), round(slope, 12)) in have]
                 result.gaits.extend(reused)
                 self._done += len(reused)
-                start = seed
-                if reused:  # continue from the furthest finished gait of this chain
-                    start = max(reused, key=lambda g: abs(g.speed_target - seed_v))
+                # continue from the furthest finished gait of this chain (and the one before
+                # it, for the predictor)
+                line = [seed] + sorted(reused, key=lambda g: abs(g.speed_target - seed_v))
                 if todo:
-                    tasks.append((todo, slope, start))
+                    tasks.append((todo, slope, line[-1], line[-2] if len(line) > 1 else None))
         if lib.workers > 1 and len(tasks) > 1:
             chains = self._chains_in_workers(tasks, callback, lib.workers)
         else:
-            chains = [self.chain(todo, slope, start, callback) for todo, slope, start in tasks]
+            chains = [self.chain(todo, slope, start, callback, before)
+                      for todo, slope, start, before in tasks]
         for gaits, fails in chains:
             result.gaits.extend(gaits)
             result.failures.extend(fails)
@@ -265,7 +268,7 @@ class LibraryBuilder:
         return result
 
     def _chains_in_workers(self, tasks, callback, workers: int):
-        """Run the chains ``tasks`` [(speeds, slope, start)] in up to ``workers`` forked
+        """Run the chains ``tasks`` [(speeds, slope, start, before)] in up to ``workers`` forked
         processes at once. Returns [(gaits, failures)] in the order of ``tasks``; events are
         reported and ``callback`` is called here, in this process, as the workers' results
         arrive. A worker's exception is raised here (with its traceback); on any exception or
@@ -317,10 +320,10 @@ class LibraryBuilder:
 
     def _worker(self, i, task, inbox) -> None:
         """A forked worker: run chain ``task`` and send its events, gaits and end to ``inbox``."""
-        todo, slope, start = task
+        todo, slope, start, before = task
         try:
             self.progress = lambda e: inbox.put(("event", i, e))
-            self.chain(todo, slope, start, lambda item: inbox.put(("item", i, item)))
+            self.chain(todo, slope, start, lambda item: inbox.put(("item", i, item)), before)
             inbox.put(("done", i, None))
         except KeyboardInterrupt:
             pass    # the parent, interrupted as well, checkpoints what it has received

@@ -432,3 +432,26 @@ def test_secant_predictor_starts_the_warm_steps_and_falls_back_when_its_start_fa
     g_plain = plain.gaits[2]
     assert np.array_equal(fallback.gaits[2].x, g_plain.x)
 
+
+
+def test_a_resumed_chain_predicts_from_its_last_two_finished_gaits(monkeypatch):
+    """A run resumed with the seed and the 0.55 m/s gait done predicts the 0.6 m/s start from
+    those two, as the uninterrupted chain does, and solves only that speed."""
+    from gaitopt.library import sweep
+
+    speeds = ["library.speeds_mps=[0.5,0.55,0.6]", "library.seed_speed_mps=0.5"]
+    full, _ = _sweep(speeds)
+    calls = []
+    real = sweep.secant_guess
+
+    def spy(prev, last, speed, lbx=None, ubx=None):
+        calls.append((prev.speed_target, last.speed_target, speed))
+        return real(prev, last, speed, lbx, ubx)
+
+    monkeypatch.setattr(sweep, "secant_guess", spy)
+    cfg = load_run_config(RUN, speeds)
+    b = LibraryBuilder(load_model(cfg.model_path(RUN)), cfg)
+    res = b.run(done=full.gaits[:2])
+    assert calls == [(0.5, 0.55, 0.6)]
+    assert [g.speed_target for g in res.gaits] == [0.5, 0.55, 0.6] and not res.failures
+    assert abs(res.gaits[2].objective - full.gaits[2].objective) <= 1e-8 * full.gaits[2].objective

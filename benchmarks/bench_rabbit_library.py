@@ -14,12 +14,15 @@ of warm-started sweep steps; the ratios baseline / gaitopt; IPOPT's time in func
 versus its own linear algebra; and the wall time of the whole shipped library as a process
 (``gaitopt generate``: NLP build, solves, checks and the HDF5 file), four times in a fresh
 compiled-derivatives cache (the first run compiles, the other three load) and three times with
-``solver.derivatives=symbolic`` (built in casadi at every run), with the ratio of the medians.
+``solver.derivatives=symbolic`` (built in casadi at every run), with the ratio of the medians,
+and the median of the library's own warm steps (as the sweep solves them, from the secant
+predictor; each gait's final solve) read from the file of the first cached run.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -33,6 +36,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from plain_baseline import solve_plain  # noqa: E402
 
+from gaitopt.library.io import read_library  # noqa: E402
 from gaitopt.library.sweep import LibraryBuilder  # noqa: E402
 from gaitopt.model import load_model  # noqa: E402
 from gaitopt.runconfig import load_run_config  # noqa: E402
@@ -125,6 +129,15 @@ def main() -> None:
                           f"{proc.returncode}): {last}")
                     if not note:
                         walls.setdefault(label, []).append(wall)
+                    if proc.returncode == 0 and label == "compiled" and i == 1:
+                        # the sweep's own warm steps (secant predictor; each gait's final solve)
+                        lib = read_library(Path(tmp) / "rabbit.h5")
+                        seed = json.loads(lib.config_json)["library"]["seed_speed_mps"]
+                        steps = [g.solve_stats for g in lib.gaits if g.speed_target != seed]
+                        print(f"  its warm steps as the sweep solves them: median "
+                              f"{med(st['wall_time_s'] for st in steps):.3f} s, "
+                              f"{med(st['iterations'] for st in steps):.0f} it "
+                              f"(iterations {[st['iterations'] for st in steps]})")
         cm, sm = med(walls["compiled"]), med(walls["symbolic"])
         print(f"library process median: symbolic {sm:.2f} s, compiled (cached) {cm:.2f} s, "
               f"ratio {sm / cm:.2f}x")

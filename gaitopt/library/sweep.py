@@ -343,7 +343,8 @@ def secant_guess(prev: Gait, last: Gait, speed: float, lbx=None, ubx=None) -> Ga
     variable bounds ``lbx``/``ubx`` (n_x,) when given; the multipliers are ``last``'s. Returns
     a copy of ``last`` carrying that start."""
     r = min((speed - last.speed_target) / (last.speed_target - prev.speed_target), 1.0)
-    x = np.asarray(last.x, float) + r * (np.asarray(last.x, float) - np.asarray(prev.x, float))
+    x_last = np.asarray(last.x, float)
+    x = x_last + r * (x_last - np.asarray(prev.x, float))
     if lbx is not None:
         x = np.clip(x, lbx, ubx)
     return Gait(**{**last.__dict__, "x": x})

@@ -3,14 +3,17 @@
 Run:  python benchmarks/bench_rabbit_library.py [--speeds 0.15,0.55,1.05] [--skip-process]
 
 Both solve the rabbit gait at each speed of configs/runs/rabbit.yaml on the same grid
-(Hermite-Simpson, 25 intervals) with the same cost (int |u|^2 dt); the plain baseline
-(benchmarks/plain_baseline.py: explicit dynamics by a symbolic KKT solve, SX, one nlpsol with the
-step time as a parameter, lists of variables and bounds, naive cold start) is given gaitopt's step
-length at each speed, so both walk the same step. gaitopt also enforces the virtual constraints,
-the contact and clearance constraints and checks every gait; the baseline does none of that.
+(Hermite-Simpson, 25 intervals) with the same cost (int |u|^2 dt); the plain baselines
+(benchmarks/plain_baseline.py: explicit dynamics by a symbolic linear solve, SX, one nlpsol with
+the step time as a parameter, lists of variables and bounds, naive cold start) are given gaitopt's
+step length at each speed, so all walk the same step. Two baselines: "pinned" (the five angles
+with the stance foot pinned, a 5 x 5 solve: the issue's "plain script") and "floating" (seven
+coordinates, the 9 x 9 KKT system of the held foot). gaitopt also enforces the virtual
+constraints, the contact and clearance constraints and checks every gait; the baselines do none
+of that.
 
 Printed: build times; per-gait median wall time of cold solves (each from its initial guess) and
-of warm-started sweep steps; the ratios baseline / gaitopt; IPOPT's time in function evaluation
+of warm-started sweep steps; the ratios baseline / gaitopt for each baseline; IPOPT's time in function evaluation
 versus its own linear algebra; and the wall time of the whole shipped library as a process
 (``gaitopt generate``: NLP build, solves, checks and the HDF5 file), four times in a fresh
 compiled-derivatives cache (the first run compiles, the other three load) and three times with
@@ -85,25 +88,30 @@ def main() -> None:
         print(f"gaitopt warm  {prev:.2f}->{v:.2f}: {g.status:<10} {st['iterations']:4d} it "
               f"{st['wall_time_s']:.3f} s")
     lengths = [gaits[v].step_length if gaits[v].accepted else 0.3 for v in speeds]
-    base_build, base, base_it = 0.0, [], []
-    for v, L in zip(speeds, lengths):
-        bb, out = solve_plain(model, [v], step_length=L)
-        base_build = max(base_build, bb)
-        (_, status, it, dt), = out
-        base.append(dt)
-        base_it.append(it)
-        print(f"plain  cold   v={v:.2f} L={L:.3f}: {status:<24} {it:4d} it {dt:.3f} s")
+    baselines = {}
+    for coords in ("pinned", "floating"):
+        build, walls, iters = 0.0, [], []
+        for v, L in zip(speeds, lengths):
+            bb, out = solve_plain(model, [v], step_length=L, coordinates=coords)
+            build = max(build, bb)
+            (_, status, it, dt, f), = out
+            walls.append(dt)
+            iters.append(it)
+            print(f"plain {coords:<8} cold v={v:.2f} L={L:.3f}: {status:<24} {it:4d} it "
+                  f"{dt:.3f} s cost {f:.4g} (gaitopt {gaits[v].objective:.4g})")
+        baselines[coords] = (build, walls, iters)
 
     med = statistics.median
-    print("\nmedian per gait (s)            plain     gaitopt   ratio")
-    print(f"  cold solve                  {med(base):7.3f}   {med(cold):7.3f}   "
-          f"{med(base) / med(cold):5.2f}x")
-    if warm:
-        print(f"  warm-started sweep step     {med(base):7.3f}   {med(warm):7.3f}   "
-              f"{med(base) / med(warm):5.2f}x")
-    print(f"  iterations (median)         {med(base_it):7.0f}   {med(cold_it):7.0f} cold, "
-          f"{med(warm_it) if warm else float('nan'):.0f} warm")
-    print(f"  NLP build (s, one speed)    {base_build:7.2f}   {build_g:7.2f}")
+    for coords, (base_build, base, base_it) in baselines.items():
+        print(f"\nmedian per gait (s), {coords + ' baseline':<18} plain   gaitopt   ratio")
+        print(f"  cold solve                  {med(base):7.3f}   {med(cold):7.3f}   "
+              f"{med(base) / med(cold):5.2f}x")
+        if warm:
+            print(f"  warm-started sweep step     {med(base):7.3f}   {med(warm):7.3f}   "
+                  f"{med(base) / med(warm):5.2f}x")
+        print(f"  iterations (median)         {med(base_it):7.0f}   {med(cold_it):7.0f} cold, "
+              f"{med(warm_it) if warm else float('nan'):.0f} warm")
+        print(f"  NLP build (s, one speed)    {base_build:7.2f}   {build_g:7.2f}")
     ev = sum(cold_eval) + sum(warm_eval)
     tot = sum(cold) + sum(warm)
     print(f"gaitopt IPOPT time: function evaluation {ev:.2f} s ({100 * ev / tot:.0f}%), linear "

@@ -1,11 +1,19 @@
-"""A plain CasADi transcription of the rabbit gait problem, written the usual way.
+"""Plain CasADi transcriptions of the rabbit gait problem, written the usual way.
 
-This is the baseline the gaitopt benchmark measures against in the same run: explicit dynamics
-(ddq = M^-1 (B u + A^T lam - h) by a symbolic linear solve of the KKT system), SX, one ``nlpsol``
-with the step time as a parameter, Python lists of variables and bounds, and a naive cold start per
-speed (linear interpolation between two hand-made postures). Same model, grid (Hermite-Simpson,
-25 intervals), cost (int |u|^2 dt), step length (0.4 m) and speeds as ``configs/runs/rabbit.yaml``.
-It has no virtual constraints, no checks and writes no file.
+These are the baselines the gaitopt benchmark measures against in the same run: explicit dynamics
+by a symbolic linear solve, SX, one ``nlpsol`` with the step time as a parameter, Python lists of
+variables and bounds, and a naive cold start per speed (linear interpolation between two hand-made
+postures). Same model, grid (Hermite-Simpson, 25 intervals), cost (int |u|^2 dt), step length and
+speeds as ``configs/runs/rabbit.yaml``. They have no virtual constraints, no checks and write no
+file. Two coordinate choices (``coordinates``):
+
+* ``"pinned"`` -- the textbook single-support model: the five angles q_r = (torso pitch, four
+  joints) with the stance foot pinned at the origin, ddq_r = M_r^-1 (B_r u - h_r) (5 x 5 solve),
+  M_r = J^T M J and h_r = J^T (h + M dJ dq_r) from the floating-base model through
+  q = (-p_foot(q_r), q_r); the stance foot's ground force from the base rows. The issue's own
+  figures for "such a plain script" (build ~1.4 s, ~0.17 s per cold gait) describe this one.
+* ``"floating"`` -- all seven coordinates with the foot held by the 9 x 9 KKT system
+  ddq, lam = KKT^-1 (B u - h, -dA dq): heavier (its Hessian dominates its solve).
 """
 
 from __future__ import annotations
@@ -16,7 +24,11 @@ import casadi as ca
 import numpy as np
 
 
-def build_plain(model, n_intervals=25, step_length=0.4):
+def build_plain(model, n_intervals=25, step_length=0.4, coordinates="floating"):
+    if coordinates == "pinned":
+        return _build_pinned(model, n_intervals, step_length)
+    if coordinates != "floating":
+        raise ValueError(f"coordinates must be 'pinned' or 'floating', not {coordinates!r}")
     n = model.n_q
     c = model.contacts["point_foot"]
     imp = model.contacts["swing_point_foot"]
@@ -78,7 +90,86 @@ def build_plain(model, n_intervals=25, step_length=0.4):
     return solver, np.array(lbw), np.array(ubw), np.array(lbg), np.array(ubg), nodes
 
 
-def naive_guess(model, nodes, T, step_length=0.4):
+def pinned_dynamics(model):
+    """The pinned-foot model of the floating-base rabbit: Functions
+    ``f(q_r, dq_r, u) -> (ddq_r, lam)`` -- q_r (5,) rad (torso pitch, four joints), dq_r rad/s,
+    u (4,) N*m, ddq_r rad/s^2, lam (2,) N the ground force on the stance foot (as the floating
+    model's KKT system defines it) -- and ``to_full(q_r, dq_r) -> (q, dq)`` (7,) with the stance
+    foot at the origin. M_r ddq_r = J^T (B u - h - M dJ dq_r), M_r = J^T M J, J = dq/dq_r."""
+    nr = model.n_q - 2
+    qr, dqr, u = ca.SX.sym("q", nr), ca.SX.sym("dq", nr), ca.SX.sym("u", model.n_u)
+    foot = model.point_position("stance_foot")
+    q_full = ca.vertcat(-foot(ca.vertcat(0, 0, qr)), qr)      # stance foot at the origin
+    J = ca.jacobian(q_full, qr)                               # (n, nr)
+    dq_full = J @ dqr
+    dJdq = ca.jtimes(dq_full, qr, dqr)                        # dJ/dt dq_r
+    M = model.mass_matrix(q_full)
+    h = model.bias(q_full, dq_full)
+    B = ca.DM(model.B)
+    ddqr = ca.solve(J.T @ M @ J, J.T @ (B @ u - h - M @ dJdq))
+    lam = (M @ (J @ ddqr + dJdq) + h - B @ u)[:2]             # the base rows: the foot's force
+    return (ca.Function("f", [qr, dqr, u], [ddqr, lam]),
+            ca.Function("to_full", [qr, dqr], [q_full, dq_full]))
+
+
+def _build_pinned(model, n_intervals, step_length):
+    """The five-angle pinned-foot transcription (see the module docstring)."""
+    n = model.n_q
+    nr = n - 2
+    imp = model.contacts["swing_point_foot"]
+    f, to_full = pinned_dynamics(model)
+    T = ca.SX.sym("T")
+    w, lbw, ubw = [], [], []
+    g, lbg, ubg = [], [], []
+    Xs, Us = [], []
+    nodes = 2 * n_intervals + 1
+    lim = model.joint_limits
+    for k in range(nodes):
+        xk = ca.SX.sym(f"x{k}", 2 * nr)
+        uk = ca.SX.sym(f"u{k}", model.n_u)
+        w += [xk, uk]
+        lbw += [-np.pi] + list(lim[:, 0]) + [-15] * nr + [-150] * model.n_u
+        ubw += [np.pi] + list(lim[:, 1]) + [15] * nr + [150] * model.n_u
+        Xs.append(xk)
+        Us.append(uk)
+    hstep = T / n_intervals
+    J_cost = 0
+    F = []
+    for k in range(nodes):
+        ddq, lam_k = f(Xs[k][:nr], Xs[k][nr:], Us[k])
+        F.append(ca.vertcat(Xs[k][nr:], ddq))
+        g.append(lam_k[1])
+        lbg.append(10.0)
+        ubg.append(np.inf)
+    for i in range(n_intervals):
+        a, m_, b = 2 * i, 2 * i + 1, 2 * i + 2
+        g.append(Xs[m_] - 0.5 * (Xs[a] + Xs[b]) - hstep / 8 * (F[a] - F[b]))
+        g.append(Xs[b] - Xs[a] - hstep / 6 * (F[a] + 4 * F[m_] + F[b]))
+        lbg += [0.0] * (4 * nr)
+        ubg += [0.0] * (4 * nr)
+        J_cost += hstep / 6 * (ca.sumsqr(Us[a]) + 4 * ca.sumsqr(Us[m_]) + ca.sumsqr(Us[b]))
+    qe, dqe = to_full(Xs[-1][:nr], Xs[-1][nr:])
+    sw = model.point_position("swing_foot")(qe)
+    g += [sw[0] - step_length, sw[1]]
+    lbg += [0.0, 0.0]
+    ubg += [0.0, 0.0]
+    Mi = model.mass_matrix(qe)
+    Ai = imp.A(qe)
+    Ki = ca.vertcat(ca.horzcat(Mi, -Ai.T), ca.horzcat(Ai, ca.SX.zeros(2, 2)))
+    dq_plus = ca.solve(Ki, ca.vertcat(Mi @ dqe, ca.SX.zeros(2, 1)))[:n]
+    qp, dqp = model.relabel(qe, dq_plus)
+    qp, dqp = model.reframe("stance_foot")(qp, dqp)
+    g.append(Xs[0] - ca.vertcat(qp[2:], dqp[2:]))
+    lbg += [0.0] * (2 * nr)
+    ubg += [0.0] * (2 * nr)
+    nlp = {"x": ca.vertcat(*w), "f": J_cost, "g": ca.vertcat(*g), "p": T}
+    solver = ca.nlpsol("plain_pinned", "ipopt", nlp, {"ipopt.print_level": 0,
+                                                       "print_time": False, "ipopt.sb": "yes",
+                                                       "ipopt.max_iter": 500})
+    return solver, np.array(lbw), np.array(ubw), np.array(lbg), np.array(ubg), nodes
+
+
+def naive_guess(model, nodes, T, step_length=0.4, coordinates="floating"):
     n = model.n_q
     L = step_length
     # two hand-made postures: legs spread symmetrically, torso upright
@@ -93,22 +184,26 @@ def naive_guess(model, nodes, T, step_length=0.4):
         s = k / (nodes - 1)
         qk = (1 - s) * q_start + s * q_end
         dqk = (q_end - q_start) / T
+        if coordinates == "pinned":
+            qk, dqk = qk[2:], dqk[2:]
         xs += list(qk) + list(dqk) + [0.0] * model.n_u
     return np.array(xs)
 
 
-def solve_plain(model, speeds, step_length=0.4):
-    """Build once, then cold-solve each speed; returns (build_s, [(speed, status, iters, s)])."""
+def solve_plain(model, speeds, step_length=0.4, coordinates="floating"):
+    """Build once, then cold-solve each speed; returns (build_s, [(speed, status, iters, s,
+    objective)])."""
     t0 = time.perf_counter()
-    solver, lbw, ubw, lbg, ubg, nodes = build_plain(model, step_length=step_length)
+    solver, lbw, ubw, lbg, ubg, nodes = build_plain(model, step_length=step_length,
+                                                    coordinates=coordinates)
     build = time.perf_counter() - t0
     out = []
     for v in speeds:
         T = step_length / v
-        x0 = naive_guess(model, nodes, T, step_length)
+        x0 = naive_guess(model, nodes, T, step_length, coordinates)
         t0 = time.perf_counter()
-        solver(x0=x0, p=T, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+        sol = solver(x0=x0, p=T, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
         dt = time.perf_counter() - t0
         st = solver.stats()
-        out.append((v, st["return_status"], st["iter_count"], dt))
+        out.append((v, st["return_status"], st["iter_count"], dt, float(sol["f"])))
     return build, out

@@ -10,8 +10,9 @@ instance, started from
 * the gait's own primal-dual solution (the floor: what a perfect predictor would give),
 * its exact primal point with the neighbour's multipliers, or with only one kind of multiplier
   (constraints ``lam_g`` or bounds ``lam_x``) exact,
-* the secant (the sweep's predictor), a quadratic through the last three gaits, and the secant
-  with the multipliers extrapolated too,
+* the secant (the sweep's predictor), a quadratic through the last three gaits, each with the
+  multipliers extrapolated the same way too, and the exact primal point with quadratically
+  extrapolated multipliers,
 
 and prints per variant the iterations of each step, their sum and the median wall time. Every
 variant must reach the library's gait (objective to 1e-6, relative); a step that does not is
@@ -65,6 +66,10 @@ def main() -> int:
              for k in range(2, len(chain))]
     lbx, ubx = s.lbx, s.ubx
 
+    def line(gs, attr, v):
+        """``attr`` of the gaits ``gs`` extrapolated to speed v through all of them."""
+        return extrapolate([getattr(g, attr) for g in gs], [g.speed_target for g in gs], v)
+
     def secant(p, l, v):
         return np.clip(extrapolate([p.x, l.x], [p.speed_target, l.speed_target], v), lbx, ubx)
 
@@ -76,12 +81,13 @@ def main() -> int:
         "secant x (the sweep's predictor)": lambda pp, p, l, t, v: (secant(p, l, v), l.lam_x,
                                                                    l.lam_g),
         "quadratic x through three gaits": lambda pp, p, l, t, v: (
-            np.clip(extrapolate([g.x for g in pp], [g.speed_target for g in pp], v), lbx, ubx),
-            l.lam_x, l.lam_g),
+            np.clip(line(pp, "x", v), lbx, ubx), l.lam_x, l.lam_g),
         "secant x and multipliers": lambda pp, p, l, t, v: (
-            secant(p, l, v),
-            extrapolate([p.lam_x, l.lam_x], [p.speed_target, l.speed_target], v),
-            extrapolate([p.lam_g, l.lam_g], [p.speed_target, l.speed_target], v)),
+            secant(p, l, v), line(pp[-2:], "lam_x", v), line(pp[-2:], "lam_g", v)),
+        "quadratic x and multipliers": lambda pp, p, l, t, v: (
+            np.clip(line(pp, "x", v), lbx, ubx), line(pp, "lam_x", v), line(pp, "lam_g", v)),
+        "exact x, quadratic multipliers": lambda pp, p, l, t, v: (
+            t.x, line(pp, "lam_x", v), line(pp, "lam_g", v)),
     }
     print(f"rabbit sweep steps with a predictor: "
           f"{', '.join(f'{a:.2f}->{c:.2f}' for _, a, c in steps)}")

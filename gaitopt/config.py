@@ -107,6 +107,16 @@ _ALLOWED_BY_TYPE = {
 }
 
 
+class FieldError(ValueError):
+    """Raised by a schema's cross-field validator to blame one key of its section: ``key``
+    (dotted, relative to the section), the bad ``value`` and what is ``allowed``;
+    :func:`validate` reports it at that key instead of at the section."""
+
+    def __init__(self, key: str, message: str, value: Any, allowed: str | None = None):
+        super().__init__(message)
+        self.key, self.value, self.allowed = key, value, allowed
+
+
 def validate(model: type[T], data: Any, path: str | Path | None) -> T:
     """Validate ``data`` against the pydantic ``model``; raise :class:`ConfigError` on failure."""
     try:
@@ -120,6 +130,12 @@ def validate(model: type[T], data: Any, path: str | Path | None) -> T:
             msg = err["msg"]
             if msg.startswith("Value error, "):
                 msg = msg[len("Value error, "):]
+            cause = (err.get("ctx") or {}).get("error")
+            if isinstance(cause, FieldError):
+                problems.append(ConfigProblem(
+                    key=_dotted(loc + tuple(cause.key.split("."))), message=str(cause),
+                    value=cause.value, allowed=cause.allowed))
+                continue
             problems.append(ConfigProblem(
                 key=_dotted(loc), message=msg,
                 value=err.get("input"),

@@ -15,7 +15,7 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from gaitopt.config import load_yaml, validate
+from gaitopt.config import FieldError, load_yaml, validate
 from gaitopt.errors import ConfigError
 
 RUN_FORMAT = "gaitopt-run/1"
@@ -219,16 +219,21 @@ class Library(_Strict):
 
     @model_validator(mode="after")
     def _speeds(self) -> "Library":
-        if any(v <= 0 for v in self.speeds_mps):
-            raise ValueError("speeds must be positive (m/s)")
+        bad = [v for v in self.speeds_mps if v <= 0]
+        if bad:
+            raise FieldError("speeds_mps", f"speeds must be positive (m/s); {bad[0]} is not",
+                             self.speeds_mps, "speeds > 0 in m/s")
         if sorted(self.speeds_mps) != list(self.speeds_mps) or \
                 len(set(self.speeds_mps)) != len(self.speeds_mps):
-            raise ValueError("speeds must be strictly increasing")
+            raise FieldError("speeds_mps", "speeds must be strictly increasing",
+                             self.speeds_mps, "each speed once, in increasing order")
         if self.seed_speed_mps is not None and self.seed_speed_mps not in self.speeds_mps:
-            raise ValueError("seed_speed_mps must be one of speeds_mps")
+            raise FieldError("seed_speed_mps", "seed_speed_mps must be one of speeds_mps",
+                             self.seed_speed_mps, f"one of {self.speeds_mps}")
         if self.seed_stages > 1 and self.seed_from is None:
-            raise ValueError(f"seed_stages = {self.seed_stages} needs seed_from (the library "
-                             "whose gait the stages start from)")
+            raise FieldError("seed_stages", f"seed_stages = {self.seed_stages} needs seed_from "
+                             "(the library whose gait the stages start from)", self.seed_stages,
+                             "1 without seed_from")
         return self
 
 

@@ -33,7 +33,12 @@ def test_bad_run_files(tmp_path):
         "unknown key": (good.replace("gait:\n", "gait:\n  colour: red\n", 1), "gait.colour"),
         "wrong type": (good.replace("n_intervals: 25", "n_intervals: many"),
                        "transcription.n_intervals"),
-        "bad speeds": (good.replace("speeds_mps: [0.15,", "speeds_mps: [0.35,"), "library"),
+        "bad speeds": (good.replace("speeds_mps: [0.15,", "speeds_mps: [0.35,"),
+                       "library.speeds_mps"),
+        "negative speed": (good.replace("speeds_mps: [0.15,", "speeds_mps: [-0.15,"),
+                           "library.speeds_mps"),
+        "seed speed not listed": (good.replace("seed_speed_mps: 0.55", "seed_speed_mps: 0.5"),
+                                  "library.seed_speed_mps"),
     }
     for label, (text, key) in cases.items():
         p = tmp_path / f"{label.replace(' ', '_')}.yaml"
@@ -42,6 +47,15 @@ def test_bad_run_files(tmp_path):
             load_run_config(p)
         assert any(k.startswith(key) for k in info.value.keys), (label, info.value.keys)
         assert str(p) in str(info.value)
+    # a cross-field rule names the key it blames, the bad value and what is allowed
+    p = tmp_path / "negative_speed.yaml"
+    with pytest.raises(ConfigError) as info:
+        load_run_config(p)
+    assert info.value.keys == ["library.speeds_mps"]
+    assert "-0.15 is not" in str(info.value) and "allowed: speeds > 0" in str(info.value)
+    with pytest.raises(ConfigError) as info:
+        load_run_config(tmp_path / "seed_speed_not_listed.yaml")
+    assert "(got 0.5)" in str(info.value) and "allowed: one of [0.15" in str(info.value)
 
 
 def test_joint_limit_margin_and_swing_floor_tighten_the_nlp():

@@ -259,6 +259,12 @@ def cmd_library_plot(args) -> int:
     speeds = None
     if args.speeds:
         speeds = [_float("--speeds", f"[{i}]", v) for i, v in enumerate(args.speeds.split(","))]
+        accepted = [g.speed_target for g in lib.gaits if g.accepted]
+        missing = [v for v in speeds if not any(abs(a - v) < 1e-9 for a in accepted)]
+        if missing:
+            raise ConfigError.single("command line", "--speeds",
+                                     "no accepted gait at these speeds", value=missing,
+                                     allowed=", ".join(f"{a:g}" for a in accepted) or "none")
     out = args.output or Path(args.file).with_suffix("")
     paths = plot_library(model, lib, out, speeds=speeds)
     for p in paths:
@@ -274,7 +280,8 @@ def cmd_library_export(args) -> int:
         wanted = [_float("--speeds", f"[{i}]", v) for i, v in enumerate(args.speeds.split(","))]
         missing = [v for v in wanted if not any(abs(g.speed_target - v) < 1e-9 for g in lib.gaits)]
         if missing:
-            raise ConfigError.single("--speeds", "", "no gait at these speeds", value=missing,
+            raise ConfigError.single("command line", "--speeds", "no gait at these speeds",
+                                     value=missing,
                                      allowed=", ".join(f"{g.speed_target:g}" for g in lib.gaits))
         lib.gaits = [g for g in lib.gaits if any(abs(g.speed_target - v) < 1e-9 for v in wanted)]
     out = args.output or Path(args.file).with_suffix(".mat")

@@ -35,7 +35,10 @@ def plot_library(model, lib, stem, *, speeds=None) -> list[Path]:
     gaits = _select(lib, speeds)
     if not gaits:
         from gaitopt.errors import GaitoptError
-        raise GaitoptError("no accepted gait to plot" + (f" at speeds {speeds}" if speeds else ""))
+        have = sorted({round(g.speed_target, 9) for g in lib.gaits if g.accepted})
+        raise GaitoptError("no accepted gait to plot" + (f" at speeds {speeds}" if speeds else "")
+                           + (f"; the library's accepted gaits are at {have} m/s" if have
+                              else "; the library has no accepted gait"))
     colors = _colors(gaits)
     paths = []
     # -------------------------------------------------------------- Bézier outputs vs phase

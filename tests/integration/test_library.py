@@ -194,6 +194,11 @@ def test_cli_generate_show_plot_export(small_library, tmp_path, capsys):
     for what in ("outputs", "joints", "torques", "sticks"):
         p = tmp_path / f"fig_{what}.png"
         assert p.exists() and p.stat().st_size > 10_000
+    capsys.readouterr()
+    assert main(["library", "plot", str(small_library.path), "--speeds", "0.45", "-o",
+                 str(stem)]) == 2
+    err = capsys.readouterr().err
+    assert "--speeds" in err and "0.45" in err and "allowed: 0.4, 0.5, 0.6" in err
     mat = tmp_path / "lib.mat"
     assert main(["library", "export-mat", str(small_library.path), "-o", str(mat)]) == 0
     from scipy.io import loadmat

@@ -13,8 +13,8 @@ constraints, the contact and clearance constraints and checks every gait; the ba
 of that.
 
 Printed: build times; per-gait median wall time of cold solves (each from its initial guess) and
-of warm-started sweep steps; the ratios baseline / gaitopt for each baseline; IPOPT's time in function evaluation
-versus its own linear algebra; and the wall time of the whole shipped library as a process
+of warm-started sweep steps; the ratios baseline / gaitopt for each baseline; IPOPT's time in
+function evaluation versus its own linear algebra; and the wall time of the whole shipped library as a process
 (``gaitopt generate``: NLP build, solves, checks and the HDF5 file), four times in a fresh
 compiled-derivatives cache (the first run compiles, the other three load) and three times with
 ``solver.derivatives=symbolic`` (built in casadi at every run), with the ratio of the medians,

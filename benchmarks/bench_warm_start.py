@@ -1,4 +1,5 @@
-"""What a warm-started sweep step's iterations depend on: IPOPT's warm start from parts of the answer.
+"""What a warm-started sweep step's iterations depend on: IPOPT's warm start from parts of the
+answer.
 
 Run:  python benchmarks/bench_warm_start.py
 

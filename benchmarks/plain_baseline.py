@@ -10,8 +10,9 @@ file. Two coordinate choices (``coordinates``):
 * ``"pinned"`` -- the textbook single-support model: the five angles q_r = (torso pitch, four
   joints) with the stance foot pinned at the origin, ddq_r = M_r^-1 (B_r u - h_r) (5 x 5 solve),
   M_r = J^T M J and h_r = J^T (h + M dJ dq_r) from the floating-base model through
-  q = (-p_foot(q_r), q_r); the stance foot's ground force from the base rows. The issue's own
-  figures for "such a plain script" (build ~1.4 s, ~0.17 s per cold gait) describe this one.
+  q = (-p_foot(q_r), q_r); the stance foot's ground force from the base rows. This is the
+  script the issue's speed targets were set against ("explicit dynamics q'' = M^-1 (B u - h)
+  via a symbolic solve", measured there at build ~1.4 s and ~0.17 s per cold gait).
 * ``"floating"`` -- all seven coordinates with the foot held by the 9 x 9 KKT system
   ddq, lam = KKT^-1 (B u - h, -dA dq): heavier (its Hessian dominates its solve).
 """

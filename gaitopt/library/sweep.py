@@ -11,10 +11,12 @@ continuation in slope from the seed gait. Every solved gait is re-checked withou
 (:mod:`gaitopt.verify.checks`) and enters the library only if the solver succeeded *and* the checks
 pass.
 
-Each slope's seed is solved first (each from the previous slope's seed); the chains are then
-independent tasks. With ``library.workers`` > 1 they run in forked worker processes, which inherit
-the built NLP and solver and send their progress events and gaits back through a queue; the parent
-process reports them and checkpoints as they arrive, exactly as for chains run in turn.
+Each slope's seed is solved first (each from the solved seed nearest in slope, with the secant
+predictor's start through the one beyond it, :func:`secant_guess` along the slope); the chains
+are then independent tasks. With ``library.workers`` > 1 they run in forked worker processes,
+which inherit the built NLP and solver and send their progress events and gaits back through a
+queue; the parent process reports them and checkpoints as they arrive, exactly as for chains
+run in turn.
 """
 
 from __future__ import annotations
@@ -213,20 +215,25 @@ class LibraryBuilder:
         self._done = 0
         result = SweepResult(build_time_s=self.build_time_s)
         callback = on_gait or (lambda g: None)
-        previous_seed = None
+        solved_seeds: list[Gait] = []   # accepted seeds of the slopes so far
         tasks = []   # (speeds to solve, slope, start gait, gait before it): independent chains
         for slope in slopes:
             key = (round(seed_v, 12), round(slope, 12))
             if key in have:
                 seed = have[key]
             else:
-                start = previous_seed
+                # from the nearest slope's seed, predicted through the one beyond it
+                start, before = _seed_start(solved_seeds, slope)
+                guess = None
                 if seeds:
                     start = min(seeds, key=lambda g: (abs(g.slope - slope),
                                                       abs(g.speed_target - seed_v)))
-                if seeds and lib.seed_stages > 1:
-                    start = self._staged(seed_v, slope, start, lib.seed_stages)
-                seed = self._step(seed_v, slope, start, 0)
+                    if lib.seed_stages > 1:
+                        start = self._staged(seed_v, slope, start, lib.seed_stages)
+                elif before is not None and lib.predictor == "secant":
+                    guess = secant_guess(before, start, slope, self.solver.lbx,
+                                         self.solver.ubx, along="slope")
+                seed = self._step(seed_v, slope, start, 0, guess)
                 callback(seed if seed.accepted else _failure(seed))
             self._done += 1
             self._report("gait" if seed.accepted else "failure", seed)
@@ -239,7 +246,7 @@ class LibraryBuilder:
                         self._done += 1
                 continue
             result.gaits.append(seed)
-            previous_seed = seed
+            solved_seeds.append(seed)
             up = [v for v in speeds if v > seed_v]
             down = [v for v in reversed(speeds) if v < seed_v]
             for part in (up, down):
@@ -334,20 +341,40 @@ class LibraryBuilder:
             inbox.join_thread()
 
 
-def secant_guess(prev: Gait, last: Gait, speed: float, lbx=None, ubx=None) -> Gait:
-    """The predictor of a continuation step: ``last``'s primal vector extrapolated linearly in
-    the target speed through ``prev`` and ``last`` (same slope), x = x_l + r (x_l - x_p),
-    r = min((v - v_l) / (v_l - v_p), 1): never further beyond ``last`` than the step just taken
+def secant_guess(prev: Gait, last: Gait, target: float, lbx=None, ubx=None,
+                 along: str = "speed") -> Gait:
+    """The predictor of a continuation step: ``last``'s primal vector extrapolated linearly
+    through ``prev`` and ``last`` to ``target``, x = x_l + r (x_l - x_p), along the target speed
+    (``along="speed"``, m/s: a chain's step, the two gaits at one slope) or the slope
+    (``along="slope"``, rad: a slope's seed, the two gaits at one speed); r = min((c - c_l) /
+    (c_l - c_p), 1) in that coordinate c: never further beyond ``last`` than the step just taken
     (measured on exo_flatfoot: its 0.15 m/s start at r = 1.5 failed, capped at 1 it converges
     and the warm steps take 103 iterations instead of 130 without a predictor). Clipped to the
     variable bounds ``lbx``/``ubx`` (n_x,) when given; the multipliers are ``last``'s. Returns
     a copy of ``last`` carrying that start."""
-    r = min((speed - last.speed_target) / (last.speed_target - prev.speed_target), 1.0)
+    if along not in ("speed", "slope"):
+        raise ValueError(f"along must be 'speed' or 'slope', not {along!r}")
+    attr = "speed_target" if along == "speed" else "slope"
+    c_l, c_p = getattr(last, attr), getattr(prev, attr)
+    r = min((target - c_l) / (c_l - c_p), 1.0)
     x_last = np.asarray(last.x, float)
     x = x_last + r * (x_last - np.asarray(prev.x, float))
     if lbx is not None:
         x = np.clip(x, lbx, ubx)
     return Gait(**{**last.__dict__, "x": x})
+
+
+def _seed_start(solved: list[Gait], slope: float) -> tuple[Gait | None, Gait | None]:
+    """A new slope's seed starts from the solved seed (other slopes, the same speed) nearest in
+    slope, the latest of equals; the second gait is the solved seed nearest to that one beyond
+    it, away from ``slope`` (for the predictor across slopes), or None."""
+    if not solved:
+        return None, None
+    near = min(reversed(solved), key=lambda g: abs(g.slope - slope))
+    side = np.sign(slope - near.slope)
+    behind = [g for g in solved if side != 0 and np.sign(near.slope - g.slope) == side]
+    before = min(behind, key=lambda g: abs(near.slope - g.slope)) if behind else None
+    return near, before
 
 
 def _failure(g: Gait) -> Failure:

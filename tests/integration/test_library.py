@@ -460,3 +460,41 @@ def test_a_resumed_chain_predicts_from_its_last_two_finished_gaits(monkeypatch):
     assert calls == [(0.5, 0.55, 0.6)]
     assert [g.speed_target for g in res.gaits] == [0.5, 0.55, 0.6] and not res.failures
     assert abs(res.gaits[2].objective - full.gaits[2].objective) <= 1e-8 * full.gaits[2].objective
+
+
+def test_a_new_slope_seed_starts_from_the_nearest_slope_predicted_across_slopes(monkeypatch):
+    """Slopes listed 0, 0.03, -0.03 rad: the -0.03 rad seed starts from the level seed (the
+    nearest, not the last solved) with IPOPT given the secant across slopes through 0.03 and
+    0 rad; it finds the gait a start from the level seed without a predictor finds."""
+    from gaitopt.library import sweep
+
+    over = ["library.speeds_mps=[0.5]", "library.slopes_rad=[0.0,0.03,-0.03]"]
+    plain, _ = _sweep(over + ["library.predictor=none"])
+    calls, starts = [], []
+    real_guess, real_solve = sweep.secant_guess, LibraryBuilder.solve
+
+    def guess(prev, last, target, lbx=None, ubx=None, along="speed"):
+        calls.append((prev.slope, last.slope, target, along))
+        return real_guess(prev, last, target, lbx, ubx, along)
+
+    bounds = []
+
+    def solve(self, speed, slope, warm=None, retry=False):
+        starts.append((slope, None if warm is None else (warm.slope, np.array(warm.x))))
+        bounds.append((self.solver.lbx, self.solver.ubx))
+        return real_solve(self, speed, slope, warm, retry)
+
+    monkeypatch.setattr(sweep, "secant_guess", guess)
+    monkeypatch.setattr(LibraryBuilder, "solve", solve)
+    pred, _ = _sweep(over)
+    assert calls == [(0.03, 0.0, -0.03, "slope")]
+    assert [s for s, _ in starts] == [0.0, 0.03, -0.03] and not pred.failures
+    level, up = sorted(pred.gaits, key=lambda g: g.slope)[1:]
+    slope_used, x_used = starts[2][1]
+    assert slope_used == 0.0          # carried by the level seed (its multipliers)
+    expect = np.clip(2.0 * level.x - up.x, *bounds[2])
+    np.testing.assert_allclose(x_used, expect, rtol=0, atol=1e-12)
+    assert not np.allclose(x_used, level.x)
+    for a, b in zip(sorted(plain.gaits, key=lambda g: g.slope),
+                    sorted(pred.gaits, key=lambda g: g.slope)):
+        assert b.accepted and abs(a.objective - b.objective) <= 1e-8 * abs(a.objective)

@@ -26,40 +26,46 @@ import numpy as np
 
 
 def build_plain(model, n_intervals=25, step_length=0.4, coordinates="floating"):
-    if coordinates == "pinned":
-        return _build_pinned(model, n_intervals, step_length)
-    if coordinates != "floating":
-        raise ValueError(f"coordinates must be 'pinned' or 'floating', not {coordinates!r}")
+    """The plain NLP in ``coordinates`` ("pinned" or "floating", see the module docstring):
+    returns (solver, lbx, ubx, lbg, ubg, n_nodes); its parameter is the step time T (s)."""
     n = model.n_q
-    c = model.contacts["point_foot"]
+    lim = model.joint_limits
+    if coordinates == "pinned":
+        f, to_full = pinned_dynamics(model)
+        nq = n - 2
+        q_lb, q_ub = [-np.pi] + list(lim[:, 0]), [np.pi] + list(lim[:, 1])
+
+        def start_of(qp, dqp):           # the post-impact state in the pinned coordinates
+            return ca.vertcat(qp[2:], dqp[2:])
+    elif coordinates == "floating":
+        f, to_full = floating_dynamics(model), None
+        nq = n
+        q_lb, q_ub = [-10, -10, -np.pi] + list(lim[:, 0]), [10, 10, np.pi] + list(lim[:, 1])
+
+        def start_of(qp, dqp):
+            return ca.vertcat(qp, dqp)
+    else:
+        raise ValueError(f"coordinates must be 'pinned' or 'floating', not {coordinates!r}")
     imp = model.contacts["swing_point_foot"]
-    q, dq, u = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("u", model.n_u)
-    M = model.mass_matrix(q)
-    h = model.bias(q, dq)
-    A = c.A(q)
-    K = ca.vertcat(ca.horzcat(M, -A.T), ca.horzcat(A, ca.SX.zeros(2, 2)))
-    sol = ca.solve(K, ca.vertcat(ca.DM(model.B) @ u - h, -c.dA_dq(q, dq)))
-    f = ca.Function("f", [q, dq, u], [sol[:n], sol[n:]])
     T = ca.SX.sym("T")
     w, lbw, ubw = [], [], []
     g, lbg, ubg = [], [], []
     Xs, Us = [], []
     nodes = 2 * n_intervals + 1
-    lim = model.joint_limits
     for k in range(nodes):
-        xk = ca.SX.sym(f"x{k}", 2 * n)
+        xk = ca.SX.sym(f"x{k}", 2 * nq)
         uk = ca.SX.sym(f"u{k}", model.n_u)
         w += [xk, uk]
-        lbw += [-10, -10, -np.pi] + list(lim[:, 0]) + [-15] * n + [-150] * model.n_u
-        ubw += [10, 10, np.pi] + list(lim[:, 1]) + [15] * n + [150] * model.n_u
+        lbw += q_lb + [-15] * nq + [-150] * model.n_u
+        ubw += q_ub + [15] * nq + [150] * model.n_u
         Xs.append(xk)
         Us.append(uk)
     hstep = T / n_intervals
     J = 0
     F = []
     for k in range(nodes):
-        ddq, lam = f(Xs[k][:n], Xs[k][n:], Us[k])
-        F.append(ca.vertcat(Xs[k][n:], ddq))
+        ddq, lam = f(Xs[k][:nq], Xs[k][nq:], Us[k])
+        F.append(ca.vertcat(Xs[k][nq:], ddq))
         g.append(lam[1])
         lbg.append(10.0)
         ubg.append(np.inf)
@@ -67,28 +73,45 @@ def build_plain(model, n_intervals=25, step_length=0.4, coordinates="floating"):
         a, m_, b = 2 * i, 2 * i + 1, 2 * i + 2
         g.append(Xs[m_] - 0.5 * (Xs[a] + Xs[b]) - hstep / 8 * (F[a] - F[b]))
         g.append(Xs[b] - Xs[a] - hstep / 6 * (F[a] + 4 * F[m_] + F[b]))
-        lbg += [0.0] * (4 * n)
-        ubg += [0.0] * (4 * n)
+        lbg += [0.0] * (4 * nq)
+        ubg += [0.0] * (4 * nq)
         J += hstep / 6 * (ca.sumsqr(Us[a]) + 4 * ca.sumsqr(Us[m_]) + ca.sumsqr(Us[b]))
-    qe, dqe = Xs[-1][:n], Xs[-1][n:]
+    qe, dqe = Xs[-1][:nq], Xs[-1][nq:]
+    if to_full is not None:
+        qe, dqe = to_full(qe, dqe)
     sw = model.point_position("swing_foot")(qe)
     g += [sw[0] - step_length, sw[1]]
     lbg += [0.0, 0.0]
     ubg += [0.0, 0.0]
-    dqp = model.hybrid[0].reset.impact_map  # MX: rebuild the impact map symbolically
     Mi = model.mass_matrix(qe)
     Ai = imp.A(qe)
     Ki = ca.vertcat(ca.horzcat(Mi, -Ai.T), ca.horzcat(Ai, ca.SX.zeros(2, 2)))
     dq_plus = ca.solve(Ki, ca.vertcat(Mi @ dqe, ca.SX.zeros(2, 1)))[:n]
     qp, dqp = model.relabel(qe, dq_plus)
     qp, dqp = model.reframe("stance_foot")(qp, dqp)
-    g.append(Xs[0] - ca.vertcat(qp, dqp))
-    lbg += [0.0] * (2 * n)
-    ubg += [0.0] * (2 * n)
+    g.append(Xs[0] - start_of(qp, dqp))
+    lbg += [0.0] * (2 * nq)
+    ubg += [0.0] * (2 * nq)
     nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g), "p": T}
-    solver = ca.nlpsol("plain", "ipopt", nlp, {"ipopt.print_level": 0, "print_time": False,
-                                                "ipopt.sb": "yes", "ipopt.max_iter": 500})
+    solver = ca.nlpsol(f"plain_{coordinates}", "ipopt", nlp,
+                       {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                        "ipopt.max_iter": 500})
     return solver, np.array(lbw), np.array(ubw), np.array(lbg), np.array(ubg), nodes
+
+
+def floating_dynamics(model):
+    """The floating-base rabbit with the stance foot held: ``f(q, dq, u) -> (ddq, lam)`` (7,),
+    (2,) from one symbolic solve of the 9 x 9 KKT system
+    [M -A^T; A 0] [ddq; lam] = [B u - h; -dA dq]."""
+    n = model.n_q
+    c = model.contacts["point_foot"]
+    q, dq, u = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("u", model.n_u)
+    M = model.mass_matrix(q)
+    h = model.bias(q, dq)
+    A = c.A(q)
+    K = ca.vertcat(ca.horzcat(M, -A.T), ca.horzcat(A, ca.SX.zeros(2, 2)))
+    sol = ca.solve(K, ca.vertcat(ca.DM(model.B) @ u - h, -c.dA_dq(q, dq)))
+    return ca.Function("f", [q, dq, u], [sol[:n], sol[n:]])
 
 
 def pinned_dynamics(model):
@@ -111,63 +134,6 @@ def pinned_dynamics(model):
     lam = (M @ (J @ ddqr + dJdq) + h - B @ u)[:2]             # the base rows: the foot's force
     return (ca.Function("f", [qr, dqr, u], [ddqr, lam]),
             ca.Function("to_full", [qr, dqr], [q_full, dq_full]))
-
-
-def _build_pinned(model, n_intervals, step_length):
-    """The five-angle pinned-foot transcription (see the module docstring)."""
-    n = model.n_q
-    nr = n - 2
-    imp = model.contacts["swing_point_foot"]
-    f, to_full = pinned_dynamics(model)
-    T = ca.SX.sym("T")
-    w, lbw, ubw = [], [], []
-    g, lbg, ubg = [], [], []
-    Xs, Us = [], []
-    nodes = 2 * n_intervals + 1
-    lim = model.joint_limits
-    for k in range(nodes):
-        xk = ca.SX.sym(f"x{k}", 2 * nr)
-        uk = ca.SX.sym(f"u{k}", model.n_u)
-        w += [xk, uk]
-        lbw += [-np.pi] + list(lim[:, 0]) + [-15] * nr + [-150] * model.n_u
-        ubw += [np.pi] + list(lim[:, 1]) + [15] * nr + [150] * model.n_u
-        Xs.append(xk)
-        Us.append(uk)
-    hstep = T / n_intervals
-    J_cost = 0
-    F = []
-    for k in range(nodes):
-        ddq, lam_k = f(Xs[k][:nr], Xs[k][nr:], Us[k])
-        F.append(ca.vertcat(Xs[k][nr:], ddq))
-        g.append(lam_k[1])
-        lbg.append(10.0)
-        ubg.append(np.inf)
-    for i in range(n_intervals):
-        a, m_, b = 2 * i, 2 * i + 1, 2 * i + 2
-        g.append(Xs[m_] - 0.5 * (Xs[a] + Xs[b]) - hstep / 8 * (F[a] - F[b]))
-        g.append(Xs[b] - Xs[a] - hstep / 6 * (F[a] + 4 * F[m_] + F[b]))
-        lbg += [0.0] * (4 * nr)
-        ubg += [0.0] * (4 * nr)
-        J_cost += hstep / 6 * (ca.sumsqr(Us[a]) + 4 * ca.sumsqr(Us[m_]) + ca.sumsqr(Us[b]))
-    qe, dqe = to_full(Xs[-1][:nr], Xs[-1][nr:])
-    sw = model.point_position("swing_foot")(qe)
-    g += [sw[0] - step_length, sw[1]]
-    lbg += [0.0, 0.0]
-    ubg += [0.0, 0.0]
-    Mi = model.mass_matrix(qe)
-    Ai = imp.A(qe)
-    Ki = ca.vertcat(ca.horzcat(Mi, -Ai.T), ca.horzcat(Ai, ca.SX.zeros(2, 2)))
-    dq_plus = ca.solve(Ki, ca.vertcat(Mi @ dqe, ca.SX.zeros(2, 1)))[:n]
-    qp, dqp = model.relabel(qe, dq_plus)
-    qp, dqp = model.reframe("stance_foot")(qp, dqp)
-    g.append(Xs[0] - ca.vertcat(qp[2:], dqp[2:]))
-    lbg += [0.0] * (2 * nr)
-    ubg += [0.0] * (2 * nr)
-    nlp = {"x": ca.vertcat(*w), "f": J_cost, "g": ca.vertcat(*g), "p": T}
-    solver = ca.nlpsol("plain_pinned", "ipopt", nlp, {"ipopt.print_level": 0,
-                                                       "print_time": False, "ipopt.sb": "yes",
-                                                       "ipopt.max_iter": 500})
-    return solver, np.array(lbw), np.array(ubw), np.array(lbg), np.array(ubg), nodes
 
 
 def naive_guess(model, nodes, T, step_length=0.4, coordinates="floating"):

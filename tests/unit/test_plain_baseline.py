@@ -1,4 +1,4 @@
-"""The benchmark's pinned-foot baseline (benchmarks/plain_baseline.py) is the rabbit's physics.
+"""The benchmark's plain baselines (benchmarks/plain_baseline.py) are the rabbit's physics.
 
 Its ratios mean something only if it solves the same problem: its five-angle dynamics must be
 the floating-base model's constrained dynamics with the stance foot held (gaitopt's own KKT
@@ -13,7 +13,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from plain_baseline import pinned_dynamics  # noqa: E402
+from plain_baseline import floating_dynamics, pinned_dynamics  # noqa: E402
 
 from gaitopt.model import load_model  # noqa: E402
 
@@ -21,6 +21,7 @@ from gaitopt.model import load_model  # noqa: E402
 def test_pinned_dynamics_equal_the_held_foot_kkt_solve():
     rabbit = load_model(ROOT / "configs" / "models" / "rabbit.yaml")
     f, to_full = pinned_dynamics(rabbit)
+    floating = floating_dynamics(rabbit)
     kkt = rabbit.contacts["point_foot"].kkt
     foot = rabbit.point_position("stance_foot")
     J_foot = rabbit.point_jacobian("stance_foot")
@@ -36,3 +37,7 @@ def test_pinned_dynamics_equal_the_held_foot_kkt_solve():
         ddq_ref, lam_ref = (np.asarray(a).ravel() for a in kkt(q, dq, rabbit.B @ u))
         assert np.allclose(ddqr, ddq_ref[2:], rtol=1e-9, atol=1e-9)
         assert np.allclose(lam, lam_ref, rtol=1e-9, atol=1e-9)
+        # the floating baseline's own KKT solve, too
+        ddq_f, lam_f = (np.asarray(a).ravel() for a in floating(q, dq, u))
+        assert np.allclose(ddq_f, ddq_ref, rtol=1e-9, atol=1e-9)
+        assert np.allclose(lam_f, lam_ref, rtol=1e-9, atol=1e-9)

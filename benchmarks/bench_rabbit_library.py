@@ -19,7 +19,7 @@ function evaluation versus its own linear algebra; and the wall time of the whol
 compiled-derivatives cache (the first run compiles, the other three load) and three times with
 ``solver.derivatives=symbolic`` (built in casadi at every run), with the ratio of the medians,
 and the median of the library's own warm steps (as the sweep solves them, from the secant
-predictor; each gait's final solve) read from the file of the first cached run.
+predictor; all the solves of a step, read from the file of the first cached run).
 """
 
 from __future__ import annotations
@@ -138,14 +138,16 @@ def main() -> None:
                     if not note:
                         walls.setdefault(label, []).append(wall)
                     if proc.returncode == 0 and label == "compiled" and i == 1:
-                        # the sweep's own warm steps (secant predictor; each gait's final solve)
+                        # the sweep's own warm steps (secant predictor; all their solves)
                         lib = read_library(Path(tmp) / "rabbit.h5")
                         seed = json.loads(lib.config_json)["library"]["seed_speed_mps"]
                         steps = [g.solve_stats for g in lib.gaits if g.speed_target != seed]
+                        # every solve a step took (a failed predicted start, a retry) counts
                         print(f"  its warm steps as the sweep solves them: median "
-                              f"{med(st['wall_time_s'] for st in steps):.3f} s, "
-                              f"{med(st['iterations'] for st in steps):.0f} it "
-                              f"(iterations {[st['iterations'] for st in steps]})")
+                              f"{med(st['total_wall_time_s'] for st in steps):.3f} s, "
+                              f"{med(st['total_iterations'] for st in steps):.0f} it "
+                              f"(iterations {[st['total_iterations'] for st in steps]}, "
+                              f"{sum(st['attempts'] for st in steps)} solves)")
         cm, sm = med(walls["compiled"]), med(walls["symbolic"])
         print(f"library process median: symbolic {sm:.2f} s, compiled (cached) {cm:.2f} s, "
               f"ratio {sm / cm:.2f}x")

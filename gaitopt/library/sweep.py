@@ -123,26 +123,43 @@ class LibraryBuilder:
               guess: Gait | None = None) -> Gait:
         """Solve at ``speed`` from ``warm``; on failure restart from the neighbour's primal point
         with the cold solver, then bisect towards ``speed``. ``guess``: a predicted start
-        (:func:`secant_guess`) tried first; if it fails, the steps above start from ``warm``."""
+        (:func:`secant_guess`) tried first; if it fails, the steps above start from ``warm``.
+        The returned gait's ``solve_stats`` count all of that work: ``attempts`` (IPOPT solves,
+        the failed starts and restarts and a bisection's intermediate gaits included),
+        ``total_iterations`` and ``total_wall_time_s`` (s); ``iterations`` and
+        ``wall_time_s`` stay those of its own, last solve."""
+        spent: list[tuple[int, int, float]] = []   # work not yet in a returned gait's totals
+
+        def done(g: Gait) -> Gait:
+            a, it, wall = _totals(g.solve_stats)
+            for a_, it_, wall_ in spent:
+                a, it, wall = a + a_, it + it_, wall + wall_
+            g.solve_stats.update(attempts=a, total_iterations=it, total_wall_time_s=wall)
+            return g
+
         if guess is not None:
             gait = self.solve(speed, slope, guess)
             if gait.accepted:
-                return gait
+                return done(gait)
             self._report("retry", gait, "retrying from the neighbour's solution")
+            spent.append(_totals(gait.solve_stats))
         gait = self.solve(speed, slope, warm)
         if not gait.accepted and warm is not None and warm.lam_x is not None:
             self._report("retry", gait, "retrying from the neighbour's primal point")
+            spent.append(_totals(gait.solve_stats))
             primal = Gait(**{**warm.__dict__, "lam_x": None, "lam_g": None})
             gait = self.solve(speed, slope, primal, retry=True)
         if gait.accepted or warm is None or depth >= self.cfg.library.max_retries:
-            return gait
+            return done(gait)
         mid = 0.5 * (warm.speed_target + speed) if warm.slope == slope else speed
         mid_slope = slope if warm.slope == slope else 0.5 * (warm.slope + slope)
         self._report("retry", gait, f"retrying through v={mid:.4g} m/s, slope={mid_slope:.4g}")
         between = self._step(mid, mid_slope, warm, depth + 1)
+        spent.append(_totals(between.solve_stats))
         if not between.accepted:
-            return gait
-        return self._step(speed, slope, between, depth + 1)
+            return done(gait)
+        spent.append(_totals(gait.solve_stats))
+        return done(self._step(speed, slope, between, depth + 1))
 
     def _staged(self, speed, slope, start: Gait, stages: int) -> Gait:
         """Continuation on the variable bounds from ``start`` (another library's gait): the
@@ -375,6 +392,13 @@ def _seed_start(solved: list[Gait], slope: float) -> tuple[Gait | None, Gait | N
     behind = [g for g in solved if side != 0 and np.sign(near.slope - g.slope) == side]
     before = min(behind, key=lambda g: abs(near.slope - g.slope)) if behind else None
     return near, before
+
+
+def _totals(st: dict) -> tuple[int, int, float]:
+    """(attempts, iterations, wall time in s) of a gait's solve statistics: its tallies when
+    :meth:`LibraryBuilder._step` has added them, else its one solve."""
+    return (int(st.get("attempts", 1)), int(st.get("total_iterations", st.get("iterations", 0))),
+            float(st.get("total_wall_time_s", st.get("wall_time_s", 0.0))))
 
 
 def _failure(g: Gait) -> Failure:

@@ -436,6 +436,10 @@ def test_secant_predictor_starts_the_warm_steps_and_falls_back_when_its_start_fa
     assert retry[0].status != "SUCCEEDED" and not fallback.failures
     g_plain = plain.gaits[2]
     assert np.array_equal(fallback.gaits[2].x, g_plain.x)
+    # the failed predicted start counts in the gait's statistics
+    st = fallback.gaits[2].solve_stats
+    assert st["attempts"] == 2 and st["iterations"] == g_plain.solve_stats["iterations"]
+    assert st["total_wall_time_s"] > st["wall_time_s"]
 
 
 
@@ -498,3 +502,48 @@ def test_a_new_slope_seed_starts_from_the_nearest_slope_predicted_across_slopes(
     for a, b in zip(sorted(plain.gaits, key=lambda g: g.slope),
                     sorted(pred.gaits, key=lambda g: g.slope)):
         assert b.accepted and abs(a.objective - b.objective) <= 1e-8 * abs(a.objective)
+
+
+def test_a_failed_step_retries_through_an_intermediate_speed_and_counts_the_work(monkeypatch):
+    """When the 0.5 -> 0.6 m/s step fails (planted: every solve at 0.6 m/s started from the 0.5
+    m/s gait is marked failed), the sweep restarts from the neighbour's primal point, then solves
+    0.55 m/s and reaches 0.6 m/s from there: the gait is accepted, the intermediate one is not
+    stored, and its statistics count all four solves. With every start at 0.6 m/s failing the
+    speed is given up after ``max_retries`` levels and recorded as a failure, not a gait."""
+    over = ["library.speeds_mps=[0.5,0.6]", "library.seed_speed_mps=0.5"]
+    real = LibraryBuilder.solve
+    solves = []
+
+    def planted(always):
+        def solve(self, speed, slope, warm=None, retry=False):
+            g = real(self, speed, slope, warm, retry)
+            solves.append((speed, None if warm is None else warm.speed_target,
+                           g.solve_stats["iterations"]))
+            if speed == 0.6 and (always or warm.speed_target == 0.5):
+                g.accepted, g.reason = False, "planted failure"
+            return g
+        return solve
+
+    monkeypatch.setattr(LibraryBuilder, "solve", planted(False))
+    events = []
+    res, _ = _sweep(over, events.append)
+    assert [(v, w) for v, w, _ in solves] == [(0.5, None), (0.6, 0.5), (0.6, 0.5), (0.55, 0.5),
+                                             (0.6, 0.55)]
+    messages = [e.message for e in events if e.kind == "retry"]
+    assert messages == ["retrying from the neighbour's primal point",
+                        "retrying through v=0.55 m/s, slope=0"]
+    assert [g.speed_target for g in res.gaits] == [0.5, 0.6] and not res.failures
+    st = res.gaits[1].solve_stats
+    assert st["attempts"] == 4 and st["iterations"] == solves[-1][2]
+    assert st["total_iterations"] == sum(it for _, _, it in solves[1:])
+    assert st["total_wall_time_s"] > st["wall_time_s"]
+    assert res.gaits[0].solve_stats["attempts"] == 1
+
+    solves.clear()
+    monkeypatch.setattr(LibraryBuilder, "solve", planted(True))
+    res, _ = _sweep(over + ["library.max_retries=1"])
+    assert [g.speed_target for g in res.gaits] == [0.5]
+    assert [(f.speed_target, f.reason) for f in res.failures] == [(0.6, "planted failure")]
+    # 0.6 from 0.5 (warm, restart), 0.55 from 0.5, 0.6 from 0.55 (warm, restart): then given up
+    assert [(v, w) for v, w, _ in solves[1:]] == [(0.6, 0.5), (0.6, 0.5), (0.55, 0.5),
+                                                 (0.6, 0.55), (0.6, 0.55)]

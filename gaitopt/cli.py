@@ -1,7 +1,8 @@
 """Command line: ``gaitopt <command> ...``; a thin layer over the public functions.
 
 Exit codes: 0 success; 1 the work ran but failed (e.g. a gait could not be found); 2 bad input
-(a configuration file or argument that cannot be used; the message names file, key and value).
+(a configuration file or argument that cannot be used; the message names file, key and value);
+130 interrupted; 141 the reader of the output went away (a closed pipe).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitopt.errors import ConfigError, GaitoptError
+from gaitopt.library.gait import solve_totals
 from gaitopt.library.io import LibraryFormatError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -180,21 +182,24 @@ class _Progress:
 
 
 def _summary_table(gaits, failures) -> str:
+    """One row per gait and failure; ``iter``, ``solves`` and ``solve s`` are all the IPOPT
+    solves a gait took (failed starts, restarts and bisection steps included)."""
     rows = [f"{'speed m/s':>9} {'slope':>7} {'L m':>6} {'T s':>6} {'cost':>10} {'iter':>5} "
-            f"{'solve s':>8} {'dyn res':>8} {'periodic':>9}  status"]
+            f"{'solves':>6} {'solve s':>8} {'dyn res':>8} {'periodic':>9}  status"]
     items = [(g.speed_target, g.slope, g) for g in gaits] + \
             [(f.speed_target, f.slope, f) for f in failures]
     for v, sl, it in sorted(items, key=lambda x: (x[1], x[0])):
         if hasattr(it, "domains"):
             st = it.solve_stats
             r = it.residuals
+            attempts, iters, wall = solve_totals(st)
             rows.append(f"{v:9.3f} {sl:7.3f} {it.step_length:6.3f} {it.step_duration:6.3f} "
-                        f"{it.objective:10.4g} {st.get('iterations', 0):5d} "
-                        f"{st.get('wall_time_s', 0.0):8.3f} {r.get('dynamics', float('nan')):8.1e} "
+                        f"{it.objective:10.4g} {iters:5d} {attempts:6d} "
+                        f"{wall:8.3f} {r.get('dynamics', float('nan')):8.1e} "
                         f"{r.get('periodicity', float('nan')):9.1e}  {it.status}")
         else:
             rows.append(f"{v:9.3f} {sl:7.3f} {'-':>6} {'-':>6} {'-':>10} {it.iterations:5d} "
-                        f"{'-':>8} {'-':>8} {'-':>9}  FAILED {it.status}: {it.reason}")
+                        f"{'-':>6} {'-':>8} {'-':>8} {'-':>9}  FAILED {it.status}: {it.reason}")
     return "\n".join(rows)
 
 
@@ -587,6 +592,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader of stdout went away (`gaitopt library show x.h5 | head`): stop quietly,
+        # as a command killed by SIGPIPE would (and keep Python's exit flush from failing)
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":  # pragma: no cover

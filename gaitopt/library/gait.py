@@ -92,3 +92,12 @@ class Gait:
         return (f"v={self.speed_target:.3f} m/s slope={self.slope:.3f} rad "
                 f"L={self.step_length:.3f} m T={self.step_duration:.3f} s "
                 f"J={self.objective:.4g} {self.status}{'' if self.accepted else ' (rejected)'}")
+
+
+def solve_totals(stats: dict) -> tuple[int, int, float]:
+    """(attempts, IPOPT iterations, wall time in s) of all the solves a gait took, from its
+    ``solve_stats``: the sweep's tallies (``attempts``, ``total_iterations``,
+    ``total_wall_time_s``) when present, else its one solve (files written before the tallies)."""
+    return (int(stats.get("attempts", 1)),
+            int(stats.get("total_iterations", stats.get("iterations", 0))),
+            float(stats.get("total_wall_time_s", stats.get("wall_time_s", 0.0))))

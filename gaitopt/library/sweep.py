@@ -35,7 +35,7 @@ from gaitopt.collocation.problem import GaitProblem
 from gaitopt.collocation.seed import seed_guess
 from gaitopt.collocation.solve import GaitSolver
 from gaitopt.collocation.transcription import GaitNLP, unpack_gait
-from gaitopt.library.gait import Gait
+from gaitopt.library.gait import Gait, solve_totals
 from gaitopt.verify.checks import CheckLimits, GaitChecker
 
 
@@ -131,7 +131,7 @@ class LibraryBuilder:
         spent: list[tuple[int, int, float]] = []   # work not yet in a returned gait's totals
 
         def done(g: Gait) -> Gait:
-            a, it, wall = _totals(g.solve_stats)
+            a, it, wall = solve_totals(g.solve_stats)
             for a_, it_, wall_ in spent:
                 a, it, wall = a + a_, it + it_, wall + wall_
             g.solve_stats.update(attempts=a, total_iterations=it, total_wall_time_s=wall)
@@ -142,11 +142,11 @@ class LibraryBuilder:
             if gait.accepted:
                 return done(gait)
             self._report("retry", gait, "retrying from the neighbour's solution")
-            spent.append(_totals(gait.solve_stats))
+            spent.append(solve_totals(gait.solve_stats))
         gait = self.solve(speed, slope, warm)
         if not gait.accepted and warm is not None and warm.lam_x is not None:
             self._report("retry", gait, "retrying from the neighbour's primal point")
-            spent.append(_totals(gait.solve_stats))
+            spent.append(solve_totals(gait.solve_stats))
             primal = Gait(**{**warm.__dict__, "lam_x": None, "lam_g": None})
             gait = self.solve(speed, slope, primal, retry=True)
         if gait.accepted or warm is None or depth >= self.cfg.library.max_retries:
@@ -155,10 +155,10 @@ class LibraryBuilder:
         mid_slope = slope if warm.slope == slope else 0.5 * (warm.slope + slope)
         self._report("retry", gait, f"retrying through v={mid:.4g} m/s, slope={mid_slope:.4g}")
         between = self._step(mid, mid_slope, warm, depth + 1)
-        spent.append(_totals(between.solve_stats))
+        spent.append(solve_totals(between.solve_stats))
         if not between.accepted:
             return done(gait)
-        spent.append(_totals(gait.solve_stats))
+        spent.append(solve_totals(gait.solve_stats))
         return done(self._step(speed, slope, between, depth + 1))
 
     def _staged(self, speed, slope, start: Gait, stages: int) -> Gait:
@@ -392,13 +392,6 @@ def _seed_start(solved: list[Gait], slope: float) -> tuple[Gait | None, Gait | N
     behind = [g for g in solved if side != 0 and np.sign(near.slope - g.slope) == side]
     before = min(behind, key=lambda g: abs(near.slope - g.slope)) if behind else None
     return near, before
-
-
-def _totals(st: dict) -> tuple[int, int, float]:
-    """(attempts, iterations, wall time in s) of a gait's solve statistics: its tallies when
-    :meth:`LibraryBuilder._step` has added them, else its one solve."""
-    return (int(st.get("attempts", 1)), int(st.get("total_iterations", st.get("iterations", 0))),
-            float(st.get("total_wall_time_s", st.get("wall_time_s", 0.0))))
 
 
 def _failure(g: Gait) -> Failure:

@@ -211,6 +211,19 @@ def test_cli_generate_show_plot_export(small_library, tmp_path, capsys):
     assert main(["library", "export-mat", str(small_library.path), "--speeds", "0.45"]) == 2
 
 
+def test_cli_output_into_a_closed_pipe_stops_quietly(small_library):
+    """``gaitopt library show x.h5 | head`` whose reader has gone: exit 141, no traceback."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "gaitopt.cli", "library", "show",
+                             str(small_library.path)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()          # the reader goes away before anything is written
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141 and err == ""
+
+
 def test_cli_generate_bad_override_exits_2(tmp_path, capsys):
     rc = main(["generate", str(RUN), "-o", str(tmp_path / "x.h5"), "--set",
                "transcription.method=euler"])

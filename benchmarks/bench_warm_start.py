@@ -33,7 +33,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from gaitopt.library.sweep import LibraryBuilder  # noqa: E402
+from gaitopt.library.sweep import LibraryBuilder, secant_guess  # noqa: E402
 from gaitopt.model import load_model  # noqa: E402
 from gaitopt.runconfig import load_run_config  # noqa: E402
 
@@ -71,35 +71,35 @@ def main() -> int:
         """``attr`` of the gaits ``gs`` extrapolated to speed v through all of them."""
         return extrapolate([getattr(g, attr) for g in gs], [g.speed_target for g in gs], v)
 
-    def secant(p, l, v):
-        return np.clip(extrapolate([p.x, l.x], [p.speed_target, l.speed_target], v), lbx, ubx)
+    def secant(gs, v):   # the sweep's own predictor, through the last two gaits
+        return secant_guess(gs[-2], gs[-1], v, lbx, ubx).x
 
+    # each start: (gaits before v in its chain, up to three; the gait at v; v) -> x, lam_x, lam_g
     variants = {
-        "own primal-dual solution": lambda pp, p, l, t, v: (t.x, t.lam_x, t.lam_g),
-        "exact x, neighbour's multipliers": lambda pp, p, l, t, v: (t.x, l.lam_x, l.lam_g),
-        "exact x and lam_g, neighbour's lam_x": lambda pp, p, l, t, v: (t.x, l.lam_x, t.lam_g),
-        "exact x and lam_x, neighbour's lam_g": lambda pp, p, l, t, v: (t.x, t.lam_x, l.lam_g),
-        "secant x (the sweep's predictor)": lambda pp, p, l, t, v: (secant(p, l, v), l.lam_x,
-                                                                   l.lam_g),
-        "quadratic x through three gaits": lambda pp, p, l, t, v: (
-            np.clip(line(pp, "x", v), lbx, ubx), l.lam_x, l.lam_g),
-        "secant x and multipliers": lambda pp, p, l, t, v: (
-            secant(p, l, v), line(pp[-2:], "lam_x", v), line(pp[-2:], "lam_g", v)),
-        "quadratic x and multipliers": lambda pp, p, l, t, v: (
-            np.clip(line(pp, "x", v), lbx, ubx), line(pp, "lam_x", v), line(pp, "lam_g", v)),
-        "exact x, quadratic multipliers": lambda pp, p, l, t, v: (
-            t.x, line(pp, "lam_x", v), line(pp, "lam_g", v)),
+        "own primal-dual solution": lambda gs, t, v: (t.x, t.lam_x, t.lam_g),
+        "exact x, neighbour's multipliers": lambda gs, t, v: (t.x, gs[-1].lam_x, gs[-1].lam_g),
+        "exact x and lam_g, neighbour's lam_x": lambda gs, t, v: (t.x, gs[-1].lam_x, t.lam_g),
+        "exact x and lam_x, neighbour's lam_g": lambda gs, t, v: (t.x, t.lam_x, gs[-1].lam_g),
+        "secant x (the sweep's predictor)": lambda gs, t, v: (secant(gs, v), gs[-1].lam_x,
+                                                             gs[-1].lam_g),
+        "quadratic x through three gaits": lambda gs, t, v: (
+            np.clip(line(gs, "x", v), lbx, ubx), gs[-1].lam_x, gs[-1].lam_g),
+        "secant x and multipliers": lambda gs, t, v: (
+            secant(gs, v), line(gs[-2:], "lam_x", v), line(gs[-2:], "lam_g", v)),
+        "quadratic x and multipliers": lambda gs, t, v: (
+            np.clip(line(gs, "x", v), lbx, ubx), line(gs, "lam_x", v), line(gs, "lam_g", v)),
+        "exact x, quadratic multipliers": lambda gs, t, v: (
+            t.x, line(gs, "lam_x", v), line(gs, "lam_g", v)),
     }
     print(f"rabbit sweep steps with a predictor: "
           f"{', '.join(f'{a:.2f}->{c:.2f}' for _, a, c in steps)}")
     width = max(map(len, variants))
     for name, start in variants.items():
         its, walls = [], []
-        for before, last, v in steps:
+        for _, _, v in steps:
             chain = up if v > seed else down
             k = chain.index(v)
-            three = [gaits[c] for c in chain[max(k - 3, 0):k]]
-            x0, lam_x, lam_g = start(three, gaits[before], gaits[last], gaits[v], v)
+            x0, lam_x, lam_g = start([gaits[c] for c in chain[max(k - 3, 0):k]], gaits[v], v)
             t0 = time.perf_counter()
             r = s.solve([v, model.slope], x0, lam_x, lam_g)
             walls.append(time.perf_counter() - t0)

@@ -253,6 +253,21 @@ def cmd_library_show(args) -> int:
     return EXIT_OK
 
 
+def _library_speeds(text, gaits, what="gait") -> list[float] | None:
+    """``--speeds`` (comma-separated m/s) parsed and checked against ``gaits`` (the ones the
+    command can use, ``what`` they are); None without the option. A speed with no such gait is
+    bad input that lists the speeds there are."""
+    if not text:
+        return None
+    speeds = [_float("--speeds", f"[{i}]", v) for i, v in enumerate(text.split(","))]
+    have = [g.speed_target for g in gaits]
+    missing = [v for v in speeds if not any(abs(a - v) < 1e-9 for a in have)]
+    if missing:
+        raise ConfigError.single("command line", "--speeds", f"no {what} at these speeds",
+                                 value=missing, allowed=", ".join(f"{a:g}" for a in have) or "none")
+    return speeds
+
+
 def cmd_library_plot(args) -> int:
     from gaitopt.library.io import read_library
     from gaitopt.model import build_model, parse_model_spec
@@ -261,15 +276,7 @@ def cmd_library_plot(args) -> int:
 
     lib = read_library(args.file)
     model = build_model(parse_model_spec(parse_yaml(lib.model_yaml, args.file), args.file))
-    speeds = None
-    if args.speeds:
-        speeds = [_float("--speeds", f"[{i}]", v) for i, v in enumerate(args.speeds.split(","))]
-        accepted = [g.speed_target for g in lib.gaits if g.accepted]
-        missing = [v for v in speeds if not any(abs(a - v) < 1e-9 for a in accepted)]
-        if missing:
-            raise ConfigError.single("command line", "--speeds",
-                                     "no accepted gait at these speeds", value=missing,
-                                     allowed=", ".join(f"{a:g}" for a in accepted) or "none")
+    speeds = _library_speeds(args.speeds, [g for g in lib.gaits if g.accepted], "accepted gait")
     out = args.output or Path(args.file).with_suffix("")
     paths = plot_library(model, lib, out, speeds=speeds)
     for p in paths:
@@ -281,13 +288,8 @@ def cmd_library_export(args) -> int:
     from gaitopt.library.io import export_mat, read_library
 
     lib = read_library(args.file)
-    if args.speeds:
-        wanted = [_float("--speeds", f"[{i}]", v) for i, v in enumerate(args.speeds.split(","))]
-        missing = [v for v in wanted if not any(abs(g.speed_target - v) < 1e-9 for g in lib.gaits)]
-        if missing:
-            raise ConfigError.single("command line", "--speeds", "no gait at these speeds",
-                                     value=missing,
-                                     allowed=", ".join(f"{g.speed_target:g}" for g in lib.gaits))
+    wanted = _library_speeds(args.speeds, lib.gaits)
+    if wanted is not None:
         lib.gaits = [g for g in lib.gaits if any(abs(g.speed_target - v) < 1e-9 for v in wanted)]
     out = args.output or Path(args.file).with_suffix(".mat")
     export_mat(out, lib)

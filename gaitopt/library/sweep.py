@@ -396,4 +396,4 @@ def _seed_start(solved: list[Gait], slope: float) -> tuple[Gait | None, Gait | N
 
 def _failure(g: Gait) -> Failure:
     return Failure(g.speed_target, g.slope, g.status, g.ipopt_status, g.reason,
-                   int(g.solve_stats.get("iterations", 0)))
+                   solve_totals(g.solve_stats)[1])

@@ -560,3 +560,5 @@ def test_a_failed_step_retries_through_an_intermediate_speed_and_counts_the_work
     # 0.6 from 0.5 (warm, restart), 0.55 from 0.5, 0.6 from 0.55 (warm, restart): then given up
     assert [(v, w) for v, w, _ in solves[1:]] == [(0.6, 0.5), (0.6, 0.5), (0.55, 0.5),
                                                  (0.6, 0.55), (0.6, 0.55)]
+    # the failure's iterations are those of all the attempts, the intermediate gait's included
+    assert res.failures[0].iterations == sum(it for _, _, it in solves[1:])

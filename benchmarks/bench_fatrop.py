@@ -45,7 +45,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from plain_baseline import naive_guess, pinned_dynamics, solve_plain  # noqa: E402
+from plain_baseline import (hermite_simpson_defects, impact_map, naive_guess,  # noqa: E402
+                            pinned_dynamics, solve_plain)
 
 from gaitopt.model import load_model  # noqa: E402
 from gaitopt.runconfig import load_run_config  # noqa: E402
@@ -68,7 +69,6 @@ def stage_nlp(model, step_length: float, variant: str):
     u_lb, u_ub = [-150.0] * nu, [150.0] * nu
     periodic = variant == "periodic"
     nc = nx if periodic else 0
-    imp = model.contacts["swing_point_foot"]
     p = ca.SX.sym("p", 1 + nx)
     T, x_fix = p[0], p[1:]
     h = T / N_INTERVALS
@@ -105,8 +105,7 @@ def stage_nlp(model, step_length: float, variant: str):
         Fa, fa = rhs(x, ua)
         Fm, fm = rhs(xm, um)
         Fb, _ = rhs(xb, ub)
-        row(xm - 0.5 * (x + xb) - h / 8 * (Fa - Fb), 0.0, 0.0)
-        row(xb - x - h / 6 * (Fa + 4 * Fm + Fb), 0.0, 0.0)
+        row(ca.vertcat(*hermite_simpson_defects(x, xm, xb, Fa, Fm, Fb, h)), 0.0, 0.0)
         if k == 0:
             row(copy - x if periodic else x - x_fix, 0.0, 0.0)
         row(ca.vertcat(fa, fm), 10.0, np.inf)
@@ -118,11 +117,7 @@ def stage_nlp(model, step_length: float, variant: str):
     sw = model.point_position("swing_foot")(qe)
     row(ca.vertcat(sw[0] - step_length, sw[1]), 0.0, 0.0)
     if periodic:
-        Mi, Ai = model.mass_matrix(qe), imp.A(qe)
-        K = ca.vertcat(ca.horzcat(Mi, -Ai.T), ca.horzcat(Ai, ca.SX.zeros(2, 2)))
-        dqp = ca.solve(K, ca.vertcat(Mi @ dqe, ca.SX.zeros(2, 1)))[:n]
-        qp, dqp = model.relabel(qe, dqp)
-        qp, dqp = model.reframe("stance_foot")(qp, dqp)
+        qp, dqp = impact_map(model, qe, dqe)
         row(copy - ca.vertcat(qp[2:], dqp[2:]), 0.0, 0.0)
     lbg, ubg = np.array(lbg), np.array(ubg)
     nlp = {"x": ca.vertcat(*w), "f": cost, "g": ca.vertcat(*g), "p": p}

@@ -46,7 +46,6 @@ def build_plain(model, n_intervals=25, step_length=0.4, coordinates="floating"):
             return ca.vertcat(qp, dqp)
     else:
         raise ValueError(f"coordinates must be 'pinned' or 'floating', not {coordinates!r}")
-    imp = model.contacts["swing_point_foot"]
     T = ca.SX.sym("T")
     w, lbw, ubw = [], [], []
     g, lbg, ubg = [], [], []
@@ -71,8 +70,7 @@ def build_plain(model, n_intervals=25, step_length=0.4, coordinates="floating"):
         ubg.append(np.inf)
     for i in range(n_intervals):
         a, m_, b = 2 * i, 2 * i + 1, 2 * i + 2
-        g.append(Xs[m_] - 0.5 * (Xs[a] + Xs[b]) - hstep / 8 * (F[a] - F[b]))
-        g.append(Xs[b] - Xs[a] - hstep / 6 * (F[a] + 4 * F[m_] + F[b]))
+        g += hermite_simpson_defects(Xs[a], Xs[m_], Xs[b], F[a], F[m_], F[b], hstep)
         lbg += [0.0] * (4 * nq)
         ubg += [0.0] * (4 * nq)
         J += hstep / 6 * (ca.sumsqr(Us[a]) + 4 * ca.sumsqr(Us[m_]) + ca.sumsqr(Us[b]))
@@ -83,13 +81,7 @@ def build_plain(model, n_intervals=25, step_length=0.4, coordinates="floating"):
     g += [sw[0] - step_length, sw[1]]
     lbg += [0.0, 0.0]
     ubg += [0.0, 0.0]
-    Mi = model.mass_matrix(qe)
-    Ai = imp.A(qe)
-    Ki = ca.vertcat(ca.horzcat(Mi, -Ai.T), ca.horzcat(Ai, ca.SX.zeros(2, 2)))
-    dq_plus = ca.solve(Ki, ca.vertcat(Mi @ dqe, ca.SX.zeros(2, 1)))[:n]
-    qp, dqp = model.relabel(qe, dq_plus)
-    qp, dqp = model.reframe("stance_foot")(qp, dqp)
-    g.append(Xs[0] - start_of(qp, dqp))
+    g.append(Xs[0] - start_of(*impact_map(model, qe, dqe)))
     lbg += [0.0] * (2 * nq)
     ubg += [0.0] * (2 * nq)
     nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g), "p": T}
@@ -97,6 +89,25 @@ def build_plain(model, n_intervals=25, step_length=0.4, coordinates="floating"):
                        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                         "ipopt.max_iter": 500})
     return solver, np.array(lbw), np.array(ubw), np.array(lbg), np.array(ubg), nodes
+
+
+def hermite_simpson_defects(xa, xm, xb, fa, fm, fb, h):
+    """The two Hermite-Simpson defects of one interval of length h (s), states x and their time
+    derivatives f at its start, midpoint and end: the midpoint interpolation
+    x_m - (x_a + x_b)/2 - h/8 (f_a - f_b) and Simpson's rule x_b - x_a - h/6 (f_a + 4 f_m + f_b)."""
+    return [xm - 0.5 * (xa + xb) - h / 8 * (fa - fb), xb - xa - h / 6 * (fa + 4 * fm + fb)]
+
+
+def impact_map(model, qe, dqe):
+    """The swing foot's plastic impact, the legs' relabelling and the frame moved to the new
+    stance foot: ``(q^+, dq^+)`` (7,) from the pre-impact (q^-, dq^-) (7,) in the floating
+    coordinates, dq^+ from [M -A^T; A 0] [dq^+; impulse] = [M dq^-; 0]."""
+    n = model.n_q
+    M, A = model.mass_matrix(qe), model.contacts["swing_point_foot"].A(qe)
+    K = ca.vertcat(ca.horzcat(M, -A.T), ca.horzcat(A, ca.SX.zeros(A.shape[0], A.shape[0])))
+    dq_plus = ca.solve(K, ca.vertcat(M @ dqe, ca.SX.zeros(A.shape[0], 1)))[:n]
+    qp, dqp = model.relabel(qe, dq_plus)
+    return model.reframe("stance_foot")(qp, dqp)
 
 
 def floating_dynamics(model):

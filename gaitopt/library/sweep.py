@@ -5,8 +5,8 @@ from it two independent *chains* walk up and down the speed list, each gait warm
 neighbour (primal and dual); from a chain's second step on, with ``library.predictor: secant``,
 the primal start is the secant through its last two gaits (a predictor-corrector continuation;
 if that start fails, the step is solved from the neighbour itself). When a step fails,
-intermediate speeds are tried (bisection, up to ``max_retries`` levels) before the speed is given up; a given-up speed is recorded as a failure
-with IPOPT's status and the chain continues from its last good gait. Further slopes are reached by
+intermediate speeds are tried (bisection, up to ``max_retries`` levels) before the speed is given
+up; a given-up speed is recorded as a failure with IPOPT's status and the chain continues from its last good gait. Further slopes are reached by
 continuation in slope from the seed gait. Every solved gait is re-checked without the solver
 (:mod:`gaitopt.verify.checks`) and enters the library only if the solver succeeded *and* the checks
 pass.

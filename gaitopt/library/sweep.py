@@ -6,10 +6,10 @@ neighbour (primal and dual); from a chain's second step on, with ``library.predi
 the primal start is the secant through its last two gaits (a predictor-corrector continuation;
 if that start fails, the step is solved from the neighbour itself). When a step fails,
 intermediate speeds are tried (bisection, up to ``max_retries`` levels) before the speed is given
-up; a given-up speed is recorded as a failure with IPOPT's status and the chain continues from its last good gait. Further slopes are reached by
-continuation in slope from the seed gait. Every solved gait is re-checked without the solver
-(:mod:`gaitopt.verify.checks`) and enters the library only if the solver succeeded *and* the checks
-pass.
+up; a given-up speed is recorded as a failure with IPOPT's status and the chain continues from
+its last good gait. Further slopes are reached by continuation in slope from the seed gait.
+Every solved gait is re-checked without the solver (:mod:`gaitopt.verify.checks`) and enters the
+library only if the solver succeeded *and* the checks pass.
 
 Each slope's seed is solved first (each from the solved seed nearest in slope, with the secant
 predictor's start through the one beyond it, :func:`secant_guess` along the slope); the chains

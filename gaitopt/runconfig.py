@@ -158,6 +158,15 @@ class Solver(_Strict):
         "the rabbit's cold solves 36 factorisations in 21 iterations); > 0: IPOPT's "
         "inertia-free test of the direction's curvature, which skips most of those "
         "refactorisations")
+    barrier_tol_factor: float = Field(
+        10.0, gt=0, description="IPOPT's barrier_tol_factor: the barrier parameter mu is "
+        "lowered once the barrier problem's error is below this factor times mu (IPOPT's "
+        "default 10). Larger values lower mu sooner, with less accurate barrier problems on the "
+        "way; the final tolerance is the same")
+    mu_linear_decrease_factor: float = Field(
+        0.2, gt=0, lt=1, description="IPOPT's mu_linear_decrease_factor: each lowering of the "
+        "barrier parameter takes mu to at most this factor times mu (or mu^1.5 if smaller; "
+        "IPOPT's default 0.2)")
     retry_max_iter: int | None = Field(
         None, ge=1, description="iterations a restart from the neighbour's primal point (after "
         "a failed warm start) may take before the sweep bisects towards the speed; default "

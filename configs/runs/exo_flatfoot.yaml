@@ -36,3 +36,8 @@ solver:
   # IPOPT's inertia-free curvature test instead of refactorising until the inertia is right:
   # library 7.4 s -> 5.0 s as a process, the same gaits to 6e-8 in q (README, Benchmarks)
   neg_curv_test_tol: 1.0e-12
+  # IPOPT lowers the barrier parameter sooner (at 1000 mu instead of 10 mu) and further (x0.05
+  # instead of x0.2): 142 iterations over the 7 gaits instead of 154, solves 2.2 s instead of
+  # 2.5 s (README, Benchmarks)
+  barrier_tol_factor: 1000.0
+  mu_linear_decrease_factor: 0.05

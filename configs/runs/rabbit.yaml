@@ -31,6 +31,11 @@ solver:
   # IPOPT's inertia-free curvature test: the cold seed needs 18 KKT factorisations instead of 36
   # (each ~4 ms); cold solves 0.71x the time, same optima (benchmarks/bench_ipopt_options.py)
   neg_curv_test_tol: 1.0e-12
+  # IPOPT lowers the barrier parameter sooner (barrier problems solved to 1000 mu instead of
+  # 10 mu) and further (x0.05 instead of x0.2): cold solves at the 10 speeds take 222 iterations
+  # instead of 248, 0.92x the time, same optima (benchmarks/bench_ipopt_options.py)
+  barrier_tol_factor: 1000.0
+  mu_linear_decrease_factor: 0.05
   # with few factorisations per solve METIS' ordering time (~10 ms per solve) no longer pays for
   # its smaller factor: AMF makes the library 5 % faster (2.42 vs 2.55-2.66 s), same gaits
   pivot_order: amf

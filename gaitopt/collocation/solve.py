@@ -109,6 +109,10 @@ class GaitSolver:
     ``neg_curv_test_tol``: IPOPT's ``neg_curv_test_tol`` (0: IPOPT's inertia test, which
     refactorises the KKT matrix until its inertia is right; > 0: the inertia-free curvature test
     of the computed direction, which skips most of those refactorisations);
+    ``barrier_tol_factor``, ``mu_linear_decrease_factor``: IPOPT's monotone barrier update (the
+    barrier parameter mu is lowered, to ``mu_linear_decrease_factor * mu`` or mu^1.5 whichever is
+    smaller, once the barrier problem's error is below ``barrier_tol_factor * mu``; IPOPT's
+    defaults 10 and 0.2);
     ``retry_max_iter``: iteration cap of a restart from a neighbour's primal point (``solve(...,
     retry=True)``; default ``max_iter``); ``derivatives``: "symbolic" (built in casadi) or
     "compiled" (the same Functions compiled to C once and loaded from gaitopt's cache, see
@@ -120,6 +124,7 @@ class GaitSolver:
                  warm_max_iter: int = 40, warm_push: float = 1e-3,
                  nlp_scaling: str = "none", pivot_order: str = "metis", cse: bool = True,
                  warm_watchdog_trigger: int = 1, neg_curv_test_tol: float = 0.0,
+                 barrier_tol_factor: float = 10.0, mu_linear_decrease_factor: float = 0.2,
                  retry_max_iter: int | None = None, derivatives: str = "symbolic"):
         self.nlp = nlp
         self.max_iter = max_iter
@@ -133,6 +138,10 @@ class GaitSolver:
                 "ipopt.nlp_scaling_method": nlp_scaling}
         if neg_curv_test_tol > 0:
             base["ipopt.neg_curv_test_tol"] = neg_curv_test_tol
+        if barrier_tol_factor != 10.0:
+            base["ipopt.barrier_tol_factor"] = barrier_tol_factor
+        if mu_linear_decrease_factor != 0.2:
+            base["ipopt.mu_linear_decrease_factor"] = mu_linear_decrease_factor
         self._base = base
         self._warm_opts = dict(base, **{"ipopt.warm_start_init_point": "yes",
                                         "ipopt.max_iter": min(warm_max_iter, max_iter),
@@ -233,6 +242,8 @@ class GaitSolver:
                   nlp_scaling=s.nlp_scaling, pivot_order=s.pivot_order, cse=s.cse,
                   warm_watchdog_trigger=s.warm_watchdog_trigger,
                   neg_curv_test_tol=s.neg_curv_test_tol, retry_max_iter=s.retry_max_iter,
+                  barrier_tol_factor=s.barrier_tol_factor,
+                  mu_linear_decrease_factor=s.mu_linear_decrease_factor,
                   derivatives=s.derivatives)
         kw.update(override)
         return cls(nlp, **kw)

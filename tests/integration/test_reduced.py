@@ -154,6 +154,34 @@ def test_a_run_the_reduced_form_cannot_take_is_refused_by_key(tmp_path, capsys):
     assert "allowed: implicit or explicit for this model" in err
 
 
+def test_faster_barrier_update_reaches_the_same_gait():
+    """``solver.barrier_tol_factor`` and ``solver.mu_linear_decrease_factor`` (the rabbit run
+    sets 1000 and 0.05) reach IPOPT only when they differ from IPOPT's defaults, and change how
+    fast IPOPT lowers its barrier parameter, not the optimum: the same gait, accepted by the
+    independent check, in fewer iterations from the same initial guess."""
+    gaits = []
+    for btf, mldf in (("10", "0.2"), ("1000", "0.05")):
+        cfg = load_run_config(RUN, ["transcription.dynamics=reduced",
+                                    "transcription.lifted_phase=true",
+                                    f"solver.barrier_tol_factor={btf}",
+                                    f"solver.mu_linear_decrease_factor={mldf}"])
+        b = LibraryBuilder(load_model(cfg.model_path(RUN)), cfg)
+        opts = b.solver.ipopt_options
+        if btf == "10":
+            assert "ipopt.barrier_tol_factor" not in opts
+            assert "ipopt.mu_linear_decrease_factor" not in opts
+        else:
+            assert opts["ipopt.barrier_tol_factor"] == 1000.0
+            assert opts["ipopt.mu_linear_decrease_factor"] == 0.05
+        g = b.solve(0.5, 0.0)
+        assert g.accepted, (btf, g.reason)
+        gaits.append(g)
+    plain, fast = gaits
+    assert fast.solve_stats["iterations"] < plain.solve_stats["iterations"]
+    assert fast.objective == pytest.approx(plain.objective, rel=1e-6)
+    assert np.abs(fast.domains[0].q - plain.domains[0].q).max() < 1e-4
+
+
 def test_inertia_free_curvature_test_reaches_the_same_gait():
     """``solver.neg_curv_test_tol`` (the rabbit run's setting) reaches IPOPT and changes only
     how IPOPT regularises the KKT system, not the optimum: the same gait as with IPOPT's inertia

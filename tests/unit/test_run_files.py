@@ -39,6 +39,9 @@ def test_bad_run_files(tmp_path):
                            "library.speeds_mps"),
         "seed speed not listed": (good.replace("seed_speed_mps: 0.55", "seed_speed_mps: 0.5"),
                                   "library.seed_speed_mps"),
+        "barrier decrease not below 1": (good.replace("mu_linear_decrease_factor: 0.05",
+                                                      "mu_linear_decrease_factor: 1.5"),
+                                         "solver.mu_linear_decrease_factor"),
     }
     for label, (text, key) in cases.items():
         p = tmp_path / f"{label.replace(' ', '_')}.yaml"

@@ -135,18 +135,13 @@ def stage_nlp(model, step_length: float, variant: str):
     return nlp, np.array(lbw), np.array(ubw), lbg, ubg, list(lbg == ubg), guess
 
 
-def child(solver_name: str, variant: str, speeds: list[float], step_length: float) -> None:
+def child(solver_name: str, variant: str, speeds: list[float], step_length: float,
+          starts: dict[float, list[float]]) -> None:
+    """Build the ``variant`` NLP for ``solver_name`` and solve it three times per speed; prints
+    one JSON row per speed (with the gait's start state (10,) for the periodic variant).
+    ``starts``: the fixed start state per speed (fixed_start), from the periodic IPOPT rows."""
     cfg = load_run_config(RUN)
     model = load_model(cfg.model_path(RUN))
-    starts = {}
-    if variant == "fixed_start":                 # the start state of IPOPT's periodic gait
-        nlp, lbx, ubx, lbg, ubg, _, guess = stage_nlp(model, step_length, "periodic")
-        S = ca.nlpsol("p", "ipopt", nlp, {"expand": True, "print_time": False,
-                                          "ipopt.print_level": 0, "ipopt.sb": "yes"})
-        for v in speeds:
-            T = step_length / v
-            sol = S(x0=guess(T), p=np.r_[T, np.zeros(10)], lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            starts[v] = np.asarray(sol["x"]).reshape(-1)[:10]
     nlp, lbx, ubx, lbg, ubg, equality, guess = stage_nlp(model, step_length, variant)
     opts = {"expand": True, "print_time": False}
     if solver_name == "fatrop":
@@ -162,7 +157,7 @@ def child(solver_name: str, variant: str, speeds: list[float], step_length: floa
         walls, evals = [], []
         for _ in range(3):
             t0 = time.perf_counter()
-            sol = S(x0=guess(T), p=np.r_[T, starts.get(v, np.zeros(10))],
+            sol = S(x0=guess(T), p=np.r_[T, starts.get(v, [0.0] * 10)],
                     lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
             walls.append(time.perf_counter() - t0)
             st = S.stats()
@@ -170,7 +165,8 @@ def child(solver_name: str, variant: str, speeds: list[float], step_length: floa
         print(json.dumps({"speed": v, "build_s": build, "status": str(st.get("return_status")),
                           "success": bool(st.get("success")), "iterations": st.get("iter_count"),
                           "wall_s": statistics.median(walls),
-                          "eval_s": statistics.median(evals), "cost": float(sol["f"])}),
+                          "eval_s": statistics.median(evals), "cost": float(sol["f"]),
+                          "start": np.asarray(sol["x"]).reshape(-1)[:10].tolist()}),
               flush=True)
 
 
@@ -180,10 +176,12 @@ def main() -> None:
     ap.add_argument("--step-length", type=float, default=0.3, help="m")
     ap.add_argument("--timeout", type=float, default=60.0, help="s per solver and variant")
     ap.add_argument("--child", nargs=2, metavar=("SOLVER", "VARIANT"), help=argparse.SUPPRESS)
+    ap.add_argument("--starts", default="{}", help=argparse.SUPPRESS)
     a = ap.parse_args()
     speeds = [float(v) for v in a.speeds.split(",")]
     if a.child:
-        child(*a.child, speeds, a.step_length)
+        starts = {float(v): x for v, x in json.loads(a.starts).items()}
+        child(*a.child, speeds, a.step_length, starts)
         return
     print(f"pinned rabbit in stage form, Hermite-Simpson {N_INTERVALS} intervals, step length "
           f"{a.step_length} m; median of 3 solves from the naive guess")
@@ -191,32 +189,46 @@ def main() -> None:
     _, plain = solve_plain(load_model(cfg.model_path(RUN)), speeds, a.step_length, "pinned")
     for v, status, it, _, cost in plain:       # the same problem in node order: the same optimum
         print(f"{'(node order)':<12} ipopt   v={v:.2f}: {status:<18} {it:4d} it cost {cost:.4g}")
+    starts: dict[float, list[float]] = {}      # IPOPT's periodic gaits' start states
     for variant in ("periodic", "fixed_start"):
         for name in ("ipopt", "fatrop"):
-            cmd = [sys.executable, __file__, "--speeds", a.speeds, "--step-length",
-                   str(a.step_length), "--child", name, variant]
+            todo = speeds if variant == "periodic" else [v for v in speeds if v in starts]
+            if not todo:
+                print(f"{variant:<12} {name:<7} not run: no periodic IPOPT gait to start from")
+                continue
+            cmd = [sys.executable, __file__, "--speeds", ",".join(map(str, todo)),
+                   "--step-length", str(a.step_length), "--child", name, variant,
+                   "--starts", json.dumps(starts)]
             try:
                 r = subprocess.run(cmd, capture_output=True, text=True, timeout=a.timeout)
             except subprocess.TimeoutExpired as e:
                 out = e.stdout.decode() if isinstance(e.stdout, bytes) else (e.stdout or "")
-                done = [json.loads(s) for s in out.splitlines() if s.startswith("{")]
-                for d in done:
-                    print(f"{variant:<12} {name:<7} v={d['speed']:.2f}: {d['status']:<22} "
-                          f"{d['iterations']:4d} it {d['wall_s']:.3f} s cost {d['cost']:.4g}")
+                for d in _rows(out):
+                    _print_row(variant, name, d)
                 print(f"{variant:<12} {name:<7} no answer within {a.timeout:.0f} s (killed)")
                 continue
-            rows = [json.loads(s) for s in r.stdout.splitlines() if s.startswith("{")]
+            rows = _rows(r.stdout)
             if r.returncode != 0 or not rows:
                 print(f"{variant:<12} {name:<7} failed (exit {r.returncode}): "
                       f"{r.stderr.strip().splitlines()[-1] if r.stderr.strip() else ''}")
             for d in rows:
-                rest = (d["wall_s"] - d["eval_s"]) / max(d["iterations"], 1)
-                print(f"{variant:<12} {name:<7} v={d['speed']:.2f}: "
-                      f"{'success' if d['success'] else 'FAILED ' + d['status']:<10} "
-                      f"{d['iterations']:4d} it {d['wall_s']:.3f} s "
-                      f"(evaluation {d['eval_s']:.3f} s, solver {1e3 * rest:.1f} ms/it) "
-                      f"cost {d['cost']:.4g} (build {d['build_s']:.1f} s)")
+                _print_row(variant, name, d)
+                if variant == "periodic" and name == "ipopt" and d["success"]:
+                    starts[d["speed"]] = d["start"]
 
+
+def _rows(stdout: str) -> list[dict]:
+    """A child's JSON rows (Fatrop's banner and other output skipped)."""
+    return [json.loads(s) for s in stdout.splitlines() if s.startswith("{")]
+
+
+def _print_row(variant: str, name: str, d: dict) -> None:
+    rest = (d["wall_s"] - d["eval_s"]) / max(d["iterations"], 1)
+    print(f"{variant:<12} {name:<7} v={d['speed']:.2f}: "
+          f"{'success' if d['success'] else 'FAILED ' + d['status']:<10} "
+          f"{d['iterations']:4d} it {d['wall_s']:.3f} s "
+          f"(evaluation {d['eval_s']:.3f} s, solver {1e3 * rest:.1f} ms/it) "
+          f"cost {d['cost']:.4g} (build {d['build_s']:.1f} s)")
 
 if __name__ == "__main__":
     main()

@@ -95,6 +95,10 @@ _COMPILED_FORMAT = "gait_nlp/1"   # part of the cache key: change it when _load_
 _COMPILE_FLAGS = ("-O0", "-ffp-contract=off")
 
 
+# IPOPT's own defaults of the two barrier-update options: passed only when a run changes them
+_IPOPT_BARRIER_TOL_FACTOR = 10.0
+_IPOPT_MU_LINEAR_DECREASE_FACTOR = 0.2
+
 _EVAL_KEYS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad")
 
 
@@ -124,7 +128,8 @@ class GaitSolver:
                  warm_max_iter: int = 40, warm_push: float = 1e-3,
                  nlp_scaling: str = "none", pivot_order: str = "metis", cse: bool = True,
                  warm_watchdog_trigger: int = 1, neg_curv_test_tol: float = 0.0,
-                 barrier_tol_factor: float = 10.0, mu_linear_decrease_factor: float = 0.2,
+                 barrier_tol_factor: float = _IPOPT_BARRIER_TOL_FACTOR,
+                 mu_linear_decrease_factor: float = _IPOPT_MU_LINEAR_DECREASE_FACTOR,
                  retry_max_iter: int | None = None, derivatives: str = "symbolic"):
         self.nlp = nlp
         self.max_iter = max_iter
@@ -138,9 +143,9 @@ class GaitSolver:
                 "ipopt.nlp_scaling_method": nlp_scaling}
         if neg_curv_test_tol > 0:
             base["ipopt.neg_curv_test_tol"] = neg_curv_test_tol
-        if barrier_tol_factor != 10.0:
+        if barrier_tol_factor != _IPOPT_BARRIER_TOL_FACTOR:
             base["ipopt.barrier_tol_factor"] = barrier_tol_factor
-        if mu_linear_decrease_factor != 0.2:
+        if mu_linear_decrease_factor != _IPOPT_MU_LINEAR_DECREASE_FACTOR:
             base["ipopt.mu_linear_decrease_factor"] = mu_linear_decrease_factor
         self._base = base
         self._warm_opts = dict(base, **{"ipopt.warm_start_init_point": "yes",

@@ -12,8 +12,9 @@ coordinates, the 9 x 9 KKT system of the held foot). gaitopt also enforces the v
 constraints, the contact and clearance constraints and checks every gait; the baselines do none
 of that.
 
-Printed: build times; per-gait median wall time of cold solves (each from its initial guess) and
-of warm-started sweep steps; the ratios baseline / gaitopt for each baseline; IPOPT's time in
+Printed: build times; per-gait median wall time of cold solves (each from its initial guess: the
+run's coarse start on 5 intervals and the 25 from its solution, both solves counted; and, for
+comparison, the 25 intervals alone from the initial guess) and of warm-started sweep steps; the ratios baseline / gaitopt for each baseline; IPOPT's time in
 function evaluation versus its own linear algebra; and the wall time of the whole shipped library as a process
 (``gaitopt generate``: NLP build, solves, checks and the HDF5 file), four times in a fresh
 compiled-derivatives cache (the first run compiles, the other three load) and three times with
@@ -60,21 +61,35 @@ def main() -> None:
     b = LibraryBuilder(model, cfg)
     b.solver._instance(False)
     b.solver._instance(True)
+    if b.coarse_intervals is not None:
+        b.coarse()[1]._instance(False)
     build_g = time.perf_counter() - t0
     print(f"gaitopt derivatives: {b.solver.derivatives}"
           + (f" ({'compiled now' if b.solver.compiled_now else 'loaded from'} "
              f"{b.solver.compiled_library})" if b.solver.compiled_library else ""))
-    cold, cold_eval, cold_it, gaits = [], [], [], {}
+    # the run's grid alone from the initial guess, for comparison (no coarse start)
+    fine_only = LibraryBuilder(model, load_run_config(
+        RUN, ["solver.coarse_start_intervals=null"])) if b.coarse_intervals else None
+    cold, cold_eval, cold_it, gaits, alone = [], [], [], {}, []
     for v in speeds:
         g = b.solve(v, model.slope)
         st = g.solve_stats
-        cold.append(st["wall_time_s"])
-        cold_eval.append(st["eval_time_s"])
-        cold_it.append(st["iterations"])
+        cold.append(st.get("total_wall_time_s", st["wall_time_s"]))
+        cold_eval.append(st["eval_time_s"] + st.get("coarse_start_eval_time_s", 0.0))
+        cold_it.append(st.get("total_iterations", st["iterations"]))
         gaits[v] = g
-        print(f"gaitopt cold  v={v:.2f}: {g.status:<10} {st['iterations']:4d} it "
-              f"{st['wall_time_s']:.3f} s (eval {st['eval_time_s']:.3f} s) "
+        parts = (f" = {st['coarse_start_iterations']} on {st['coarse_start_intervals']} "
+                 f"intervals ({st['coarse_start_wall_time_s']:.3f} s) + {st['iterations']}"
+                 if "coarse_start_iterations" in st else "")
+        print(f"gaitopt cold  v={v:.2f}: {g.status:<10} {cold_it[-1]:4d} it{parts} "
+              f"{cold[-1]:.3f} s (eval {cold_eval[-1]:.3f} s) "
               f"{'accepted' if g.accepted else g.reason}")
+        if fine_only is not None:
+            g1 = fine_only.solve(v, model.slope)
+            alone.append((g1.solve_stats["wall_time_s"], g1.solve_stats["iterations"]))
+            print(f"  the {b.nlp.grids[0].n_intervals} intervals alone: {g1.status:<10} "
+                  f"{alone[-1][1]:4d} it {alone[-1][0]:.3f} s, cost {g1.objective:.10g} "
+                  f"against {g.objective:.10g}")
     warm, warm_eval, warm_it = [], [], []
     ordered = sorted(speeds)
     for prev, v in zip(ordered, ordered[1:]):
@@ -106,6 +121,10 @@ def main() -> None:
         print(f"\nmedian per gait (s), {coords + ' baseline':<18} plain   gaitopt   ratio")
         print(f"  cold solve                  {med(base):7.3f}   {med(cold):7.3f}   "
               f"{med(base) / med(cold):5.2f}x")
+        if alone:
+            a_wall = med(w for w, _ in alone)
+            print(f"    (no coarse start:         {med(base):7.3f}   {a_wall:7.3f}   "
+                  f"{med(base) / a_wall:5.2f}x, {med(i for _, i in alone):.0f} it)")
         if warm:
             print(f"  warm-started sweep step     {med(base):7.3f}   {med(warm):7.3f}   "
                   f"{med(base) / med(warm):5.2f}x")

@@ -167,6 +167,13 @@ class Solver(_Strict):
         0.2, gt=0, lt=1, description="IPOPT's mu_linear_decrease_factor: each lowering of the "
         "barrier parameter takes mu to at most this factor times mu (or mu^1.5 if smaller; "
         "IPOPT's default 0.2)")
+    coarse_start_intervals: int | None = Field(
+        None, ge=1, le=200, description="a cold solve (the seed gait) first solves the same gait "
+        "problem on a coarse grid -- this many intervals in the domain with the most, the other "
+        "domains in proportion, at least one each -- from the initial guess, then starts the "
+        "run's grid from that solution (primal and multipliers interpolated) with the warm "
+        "instance; if either solve fails the gait is solved from the initial guess on the run's "
+        "grid, as without it. Must be fewer than the finest domain's intervals. None: off")
     retry_max_iter: int | None = Field(
         None, ge=1, description="iterations a restart from the neighbour's primal point (after "
         "a failed warm start) may take before the sweep bisects towards the speed; default "

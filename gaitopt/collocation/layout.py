@@ -26,6 +26,8 @@ class Block:
     lb: np.ndarray
     ub: np.ndarray
     guess: np.ndarray
+    nodes: int | None = None       # domain index when the columns are that domain's grid nodes
+    rate: str | None = None        # the block holding this one's time derivative, node by node
 
     @property
     def size(self) -> int:
@@ -48,7 +50,12 @@ class Layout:
         self.blocks: dict[str, Block] = {}
         self.size = 0
 
-    def add(self, name: str, shape, lb=-np.inf, ub=np.inf, guess=0.0) -> ca.SX:
+    def add(self, name: str, shape, lb=-np.inf, ub=np.inf, guess=0.0, nodes: int | None = None,
+            rate: str | None = None) -> ca.SX:
+        """Register block ``name`` of ``shape`` (rows, columns) with bounds and guess (scalars or
+        per row). ``nodes``: the domain whose grid nodes the columns are (None: not a node
+        block); ``rate``: the block holding this one's time derivative at the same nodes (used
+        by :func:`gaitopt.collocation.regrid.regrid` for Hermite interpolation)."""
         if name in self.blocks:
             raise ValueError(f"block {name!r} registered twice")
         if isinstance(shape, int):
@@ -59,7 +66,7 @@ class Layout:
         if np.any(lb > ub):
             raise ValueError(f"block {name!r}: lower bound above upper bound")
         self.blocks[name] = Block(name, shape, self.size, sym, lb, ub,
-                                  np.clip(guess, lb, ub))
+                                  np.clip(guess, lb, ub), nodes, rate)
         self.size += shape[0] * shape[1]
         return sym
 
@@ -108,22 +115,30 @@ class Layout:
 
 
 class Constraints:
-    """Named constraint blocks g with bounds, stacked in registration order."""
+    """Named constraint blocks g with bounds, stacked in registration order. ``where[i]``: the
+    grid place of block i, (domain, "node", node index), (domain, "interval", interval index)
+    for an interval's integral defect, (domain, "midpoint", interval index) for a row at an
+    interval's midpoint, or None for a row of the whole step."""
 
     def __init__(self) -> None:
         self.names: list[str] = []
+        self.where: list[tuple[int, str, int] | None] = []
         self.exprs: list[ca.SX] = []
         self.lb: list[np.ndarray] = []
         self.ub: list[np.ndarray] = []
         self.offsets: list[int] = []
         self.size = 0
 
-    def add(self, name: str, expr, lb=0.0, ub=0.0) -> None:
+    def add(self, name: str, expr, lb=0.0, ub=0.0,
+            where: tuple[int, str, int] | None = None) -> None:
         expr = ca.vec(ca.SX(expr)) if not isinstance(expr, ca.SX) else ca.vec(expr)
         n = expr.shape[0]
         if n == 0:
             return
+        if where is not None and where[1] not in ("node", "interval", "midpoint"):
+            raise ValueError(f"constraint {name!r}: unknown grid place {where!r}")
         self.names.append(name)
+        self.where.append(where)
         self.exprs.append(expr)
         self.lb.append(np.broadcast_to(np.asarray(lb, float).reshape(-1, order="F"), (n,)).copy())
         self.ub.append(np.broadcast_to(np.asarray(ub, float).reshape(-1, order="F"), (n,)).copy())

@@ -81,11 +81,12 @@ class GaitNLP:
 
     Attributes: ``layout`` (decision vector), ``constraints`` (g with bounds), ``f`` (objective),
     ``p`` (SX (2,): v_target m/s, slope rad), ``grids`` (one per domain), ``problem``.
+    ``intervals``: each domain's number of intervals in place of the run's (default: the run's).
     """
 
     def __init__(self, problem: GaitProblem, method: str = "hermite_simpson",
                  dynamics: str = "implicit", prune_fixed: bool = True,
-                 lifted_phase: bool = False):
+                 lifted_phase: bool = False, intervals: list[int] | None = None):
         if method not in ("hermite_simpson", "trapezoid"):
             raise ValueError(f"unknown transcription {method!r}")
         if dynamics not in ("implicit", "explicit", "reduced"):
@@ -98,7 +99,14 @@ class GaitNLP:
         self.layout = Layout()
         self.constraints = Constraints()
         self.p = ca.SX.sym("p", 2)
-        self.grids = [Grid(method, d.n_intervals) for d in problem.domains]
+        if intervals is not None and (len(intervals) != len(problem.domains)
+                                      or min(intervals) < 1):
+            raise ValueError(f"intervals: one count >= 1 per domain ({len(problem.domains)}), "
+                             f"not {intervals!r}")
+        # intervals: a grid of its own instead of the run's (a coarse start, :mod:`regrid`)
+        self.grids = [Grid(method, int(n) if intervals is not None else d.n_intervals)
+                      for n, d in zip(intervals or [None] * len(problem.domains),
+                                      problem.domains)]
         self._reductions: dict = {}
         self._traj_fun: ca.Function | None = None
         self._build()
@@ -177,19 +185,26 @@ class GaitNLP:
             ddqb = np.where(dqb > 0, 1000.0, 0.0)
             red = self._reduction(c) if self.dynamics == "reduced" else None
             if red is None:
-                Q = lay.add(f"{tag}.q", (n, K), lb=qlb, ub=qub)
-                DQ = lay.add(f"{tag}.dq", (n, K), lb=-dqb, ub=dqb)
+                Q = lay.add(f"{tag}.q", (n, K), lb=qlb, ub=qub, nodes=plan.index,
+                            rate=f"{tag}.dq")
+                DQ = lay.add(f"{tag}.dq", (n, K), lb=-dqb, ub=dqb, nodes=plan.index,
+                             rate=f"{tag}.ddq" if self.dynamics == "implicit" else None)
             else:
                 # reduced coordinates z: q without the base coordinates the contact fixes
                 rest = red["rest"]
-                Z = lay.add(f"{tag}.z", (rest.size, K), lb=qlb[rest], ub=qub[rest])
-                DZ = lay.add(f"{tag}.dz", (rest.size, K), lb=-dqb[rest], ub=dqb[rest])
-                DDZ = lay.add(f"{tag}.ddz", (rest.size, K), lb=-ddqb[rest], ub=ddqb[rest])
+                Z = lay.add(f"{tag}.z", (rest.size, K), lb=qlb[rest], ub=qub[rest],
+                            nodes=plan.index, rate=f"{tag}.dz")
+                DZ = lay.add(f"{tag}.dz", (rest.size, K), lb=-dqb[rest], ub=dqb[rest],
+                             nodes=plan.index, rate=f"{tag}.ddz")
+                DDZ = lay.add(f"{tag}.ddz", (rest.size, K), lb=-ddqb[rest], ub=ddqb[rest],
+                              nodes=plan.index)
                 ANC = lay.add(f"{tag}.anchor", c.n_c, lb=-10.0, ub=10.0)
                 cols = [red["lift"](Z[:, k], ANC, DZ[:, k], DDZ[:, k]) for k in range(K)]
                 Q, DQ, DDQ = (ca.horzcat(*[col[i] for col in cols]) for i in range(3))
-            U = lay.add(f"{tag}.u", (m.n_u, K), lb=-ub_u, ub=ub_u) if m.n_u else ca.SX(0, K)
-            V = (lay.add(f"{tag}.v", (m.n_h, K), lb=-ub_v, ub=ub_v) if human_free
+            U = (lay.add(f"{tag}.u", (m.n_u, K), lb=-ub_u, ub=ub_u, nodes=plan.index)
+                 if m.n_u else ca.SX(0, K))
+            V = (lay.add(f"{tag}.v", (m.n_h, K), lb=-ub_v, ub=ub_v, nodes=plan.index)
+                 if human_free
                  else ca.SX.zeros(m.n_h, K))
             alb = np.full((outs.n_y2, outs.degree + 1), -2 * np.pi)
             aub = -alb
@@ -202,10 +217,10 @@ class GaitNLP:
                 VD = self.vd
             A_f, dA_f = c.A, c.dA_dq
             if self.dynamics == "implicit":
-                DDQ = lay.add(f"{tag}.ddq", (n, K), lb=-ddqb, ub=ddqb)
-                LAM = lay.add(f"{tag}.lam", (c.n_c, K), lb=-1e5, ub=1e5)
+                DDQ = lay.add(f"{tag}.ddq", (n, K), lb=-ddqb, ub=ddqb, nodes=plan.index)
+                LAM = lay.add(f"{tag}.lam", (c.n_c, K), lb=-1e5, ub=1e5, nodes=plan.index)
             elif red is not None:  # reduced: the contact holds by construction
-                LAM = lay.add(f"{tag}.lam", (c.n_c, K), lb=-1e5, ub=1e5)
+                LAM = lay.add(f"{tag}.lam", (c.n_c, K), lb=-1e5, ub=1e5, nodes=plan.index)
             tau_all = B @ U + Bh @ V
             if self.dynamics == "explicit":
                 ddq_cols, lam_cols = [], []
@@ -233,17 +248,18 @@ class GaitNLP:
                 for i in range(grid.n_intervals):
                     k0, km, k1 = 2 * i, 2 * i + 1, 2 * i + 2
                     G.add(f"{tag}.defect_mid[{i}]", X[:, km] - 0.5 * (X[:, k0] + X[:, k1])
-                          - h / 8 * (Fx[:, k0] - Fx[:, k1]))
+                          - h / 8 * (Fx[:, k0] - Fx[:, k1]), where=(plan.index, "midpoint", i))
                     G.add(f"{tag}.defect[{i}]", X[:, k1] - X[:, k0]
-                          - h / 6 * (Fx[:, k0] + 4 * Fx[:, km] + Fx[:, k1]))
+                          - h / 6 * (Fx[:, k0] + 4 * Fx[:, km] + Fx[:, k1]),
+                          where=(plan.index, "interval", i))
             else:
                 for i in range(grid.n_intervals):
                     G.add(f"{tag}.defect[{i}]", X[:, i + 1] - X[:, i]
-                          - h / 2 * (Fx[:, i] + Fx[:, i + 1]))
+                          - h / 2 * (Fx[:, i] + Fx[:, i + 1]), where=(plan.index, "interval", i))
             # per node: dynamics, outputs, admissibility
             # lifted phase: s, ds/dt, d2s/dt2 as node variables bound to theta(q) and its
             # derivatives, so the Bezier coefficients meet only them in the output rows
-            PH = (lay.add(f"{tag}.phase", (3, K), lb=-100.0, ub=100.0)
+            PH = (lay.add(f"{tag}.phase", (3, K), lb=-100.0, ub=100.0, nodes=plan.index)
                   if self.lifted_phase else None)
             theta = outs.theta
             dtheta = outs.dtheta
@@ -254,21 +270,22 @@ class GaitNLP:
             kd, kp2 = 2.0 * eps, eps**2
             for k in range(K):
                 qk, dqk, ddqk = Q[:, k], DQ[:, k], DDQ[:, k]
+                at = (plan.index, "node", k)
                 if self.dynamics == "implicit":
                     G.add(f"{tag}.dynamics[{k}]", m.inverse_dynamics(qk, dqk, ddqk)
-                          - tau_all[:, k] - A_f(qk).T @ LAM[:, k])
-                    G.add(f"{tag}.holonomic[{k}]", A_f(qk) @ ddqk + dA_f(qk, dqk))
+                          - tau_all[:, k] - A_f(qk).T @ LAM[:, k], where=at)
+                    G.add(f"{tag}.holonomic[{k}]", A_f(qk) @ ddqk + dA_f(qk, dqk), where=at)
                 elif red is not None:
                     # the holonomic constraints hold by construction (q, dq, ddq are lifted)
                     G.add(f"{tag}.dynamics[{k}]", m.inverse_dynamics(qk, dqk, ddqk)
-                          - tau_all[:, k] - A_f(qk).T @ LAM[:, k])
+                          - tau_all[:, k] - A_f(qk).T @ LAM[:, k], where=at)
                 # (b) output dynamics eq. (24) at every node; (c) PHZD: y2 = dy2 = 0 at the start
                 if PH is not None:
                     span = BETA[1] - BETA[0]
                     G.add(f"{tag}.phase[{k}]", ca.vertcat(
                         PH[0, k] * span - (theta(qk) - BETA[0]),
                         PH[1, k] * span - dtheta(qk, dqk),
-                        PH[2, k] * span - ddtheta(qk, dqk, ddqk)))
+                        PH[2, k] * span - ddtheta(qk, dqk, ddqk)), where=at)
                     y2k, dy2k, ddy2k = outs.outputs_of_phase(qk, dqk, ddqk, ALPHA, PH[0, k],
                                                              PH[1, k], PH[2, k])
                 else:
@@ -278,13 +295,13 @@ class GaitNLP:
                 if k == 0:
                     G.add(f"{tag}.y2_start", y2k)
                     G.add(f"{tag}.dy2_start", dy2k)
-                G.add(f"{tag}.y2_dynamics[{k}]", ddy2k + kd * dy2k + kp2 * y2k)
+                G.add(f"{tag}.y2_dynamics[{k}]", ddy2k + kd * dy2k + kp2 * y2k, where=at)
                 if outs.y1 is not None:
                     y1 = outs.y1(qk, dqk, VD)
                     G.add(f"{tag}.y1_dynamics[{k}]", ddtheta(qk, dqk, ddqk)
-                          + plan.velocity_gain * y1)
+                          + plan.velocity_gain * y1, where=at)
                 G.add(f"{tag}.phase_rate[{k}]", dtheta(qk, dqk), lb=gait.min_phase_rate,
-                      ub=np.inf)
+                      ub=np.inf, where=at)
                 lam = LAM[:, k]
                 ix = c.row_names.index(f"{c.point}.x")
                 iy = c.row_names.index(f"{c.point}.y")
@@ -292,14 +309,15 @@ class GaitNLP:
                 Fn = ca.dot(nvec, F)
                 Ft = ca.dot(tvec, F)
                 mu = gait.friction_coefficient * (1.0 - gait.friction_margin)
-                G.add(f"{tag}.normal_force[{k}]", Fn, lb=gait.min_normal_force_N, ub=np.inf)
+                G.add(f"{tag}.normal_force[{k}]", Fn, lb=gait.min_normal_force_N, ub=np.inf,
+                      where=at)
                 G.add(f"{tag}.friction[{k}]", ca.vertcat(mu * Fn - Ft, mu * Fn + Ft), lb=0.0,
-                      ub=np.inf)
+                      ub=np.inf, where=at)
                 if c.angle_link is not None:
                     Mz = lam[c.row_names.index(f"{c.angle_link}.angle")]
                     d_lo, d_hi = self._foot_extent(plan)
                     G.add(f"{tag}.zmp[{k}]", ca.vertcat(Mz - d_lo * Fn, d_hi * Fn - Mz),
-                          lb=0.0, ub=np.inf)
+                          lb=0.0, ub=np.inf, where=at)
                 floor_lo, floor_hi = gait.swing_floor_window
                 in_window = floor_lo <= grid.tau[k] <= floor_hi
                 for pname, pf in heights.items():
@@ -308,7 +326,7 @@ class GaitNLP:
                     lb = (gait.swing_floor_m if in_window and pname in prob.swing_foot_points
                           else 0.0)
                     G.add(f"{tag}.height_{pname}[{k}]", ca.dot(nvec, pf(qk)), lb=lb,
-                          ub=np.inf)
+                          ub=np.inf, where=at)
             # (i) beta from the domain ends
             G.add(f"{tag}.beta_start", theta(Q[:, 0]) - BETA[0])
             G.add(f"{tag}.beta_end", theta(Q[:, K - 1]) - BETA[1])
@@ -555,13 +573,13 @@ class GaitNLP:
         vals = ca.DM(lo[fixed])
         new = Constraints()
         dropped = 0
-        for name, expr, lb, ub in zip(old.names, old.exprs, old.lb, old.ub):
+        for name, expr, lb, ub, where in zip(old.names, old.exprs, old.lb, old.ub, old.where):
             e = ca.substitute(expr, xs, vals)
             keep = [i for i in range(e.shape[0])
                     if not (e[i].is_zero() and lb[i] == 0.0 and ub[i] == 0.0)]
             dropped += e.shape[0] - len(keep)
             if keep:
-                new.add(name, e[keep], lb[keep], ub[keep])
+                new.add(name, e[keep], lb[keep], ub[keep], where)
         self.constraints = new
         self.f = ca.substitute(self.f, xs, vals)
         return dropped

@@ -63,6 +63,10 @@ def generate_library(run_path, output, *, overrides: list[str] | None = None,
     except ReductionError as exc:
         raise ConfigError.single(run_path, "transcription.dynamics", exc.reason, "reduced",
                                  "implicit or explicit for this model") from None
+    except ConfigError as exc:
+        if exc.file is not None:
+            raise
+        raise ConfigError(run_path, exc.problems) from None   # a check that needs the model
     part = checkpoint_path(output)
     done = []
     if resume and part.exists():

@@ -1,6 +1,8 @@
 """Gait libraries by warm-started continuation over speeds (and slopes).
 
-The NLP is built once. One seed gait is solved from the task-space initial guess at the seed speed;
+The NLP is built once. One seed gait is solved from the task-space initial guess at the seed speed
+(with ``solver.coarse_start_intervals``, first on a coarse grid whose solution starts the run's
+grid, :mod:`gaitopt.collocation.regrid`);
 from it two independent *chains* walk up and down the speed list, each gait warm-started from its
 neighbour (primal and dual); from a chain's second step on, with ``library.predictor: secant``,
 the primal start is the secant through its last two gaits (a predictor-corrector continuation;
@@ -22,6 +24,7 @@ run in turn.
 from __future__ import annotations
 
 import dataclasses
+import json
 import multiprocessing
 import queue as queue_module
 import time
@@ -32,9 +35,11 @@ from typing import Callable
 import numpy as np
 
 from gaitopt.collocation.problem import GaitProblem
+from gaitopt.collocation.regrid import regrid
 from gaitopt.collocation.seed import seed_guess
 from gaitopt.collocation.solve import GaitSolver
 from gaitopt.collocation.transcription import GaitNLP, unpack_gait
+from gaitopt.errors import ConfigError
 from gaitopt.library.gait import Gait, solve_totals
 from gaitopt.verify.checks import CheckLimits, GaitChecker
 
@@ -87,6 +92,9 @@ class LibraryBuilder:
         self.checker = GaitChecker(model, CheckLimits.from_config(cfg), tr.method,
                                    self.problem.ground_points, self.problem.locked)
         self.progress = progress or (lambda e: None)
+        self.coarse_intervals = _coarse_intervals(self.problem, cfg.solver.coarse_start_intervals)
+        self._coarse: tuple[GaitNLP, GaitSolver] | None = None   # built at the first cold solve
+        self.coarse_build_time_s = 0.0
         self.build_time_s = time.perf_counter() - t0
         self._done = 0
         self._total = 0
@@ -97,14 +105,25 @@ class LibraryBuilder:
         """Solve one gait and check it. ``warm``: a neighbouring gait to start from;
         ``retry``: ``warm`` is a primal point restarted after a failed warm start (IPOPT's
         iterations capped at ``solver.retry_max_iter``)."""
+        before: list = []   # the coarse start's solves (a cold solve with coarse_start_intervals)
         if warm is None:
-            x0 = seed_guess(self.nlp, speed, slope)
-            res = self.solver.solve([speed, slope], x0)
+            res, before = self._cold(speed, slope)
         elif self.cfg.solver.warm_start and warm.lam_x is not None:
             res = self.solver.solve([speed, slope], warm.x, warm.lam_x, warm.lam_g)
         else:  # primal point only, IPOPT's default start
             res = self.solver.solve([speed, slope], warm.x, retry=retry)
         gait = unpack_gait(self.nlp, res)
+        if before:
+            gait.solve_stats.update(
+                attempts=1 + len(before),
+                total_iterations=res.iterations + sum(r.iterations for r in before),
+                total_wall_time_s=res.wall_time_s + sum(r.wall_time_s for r in before),
+                coarse_start_intervals=(self.coarse_intervals[0] if len(self.coarse_intervals)
+                                        == 1 else json.dumps(self.coarse_intervals)),
+                coarse_start_status=before[0].ipopt_status,
+                coarse_start_iterations=before[0].iterations,
+                coarse_start_wall_time_s=before[0].wall_time_s,
+                coarse_start_eval_time_s=before[0].eval_time_s)
         if res.succeeded:
             gait.residuals = self.checker.check(gait)
             gait.accepted, gait.reason = self.checker.accept(gait.residuals)
@@ -113,11 +132,55 @@ class LibraryBuilder:
             gait.reason = f"IPOPT: {res.ipopt_status}"
         return gait
 
+    def coarse(self) -> tuple[GaitNLP, GaitSolver]:
+        """The coarse grid's NLP and solver (``solver.coarse_start_intervals``), built on first
+        use (``coarse_build_time_s``)."""
+        if self._coarse is None:
+            t0 = time.perf_counter()
+            tr = self.cfg.transcription
+            nlp = GaitNLP(self.problem, tr.method, tr.dynamics, lifted_phase=tr.lifted_phase,
+                          intervals=self.coarse_intervals)
+            self._coarse = (nlp, GaitSolver.from_config(nlp, self.cfg.solver))
+            self.coarse_build_time_s = time.perf_counter() - t0
+        return self._coarse
+
+    def _cold(self, speed: float, slope: float):
+        """A solve from the initial guess. With a coarse start: the coarse grid from its own
+        initial guess, then the run's grid from the coarse solution (:func:`regrid`) with the warm
+        instance; if either fails (reported as a retry), the run's grid from its initial guess.
+        Returns (the last solve's result, the results of the solves before it)."""
+        params = [speed, slope]
+        before = []
+        if self.coarse_intervals is not None:
+            nlp_c, solver_c = self.coarse()
+            rc = solver_c.solve(params, seed_guess(nlp_c, speed, slope))
+            before.append(rc)
+            if rc.succeeded:
+                res = self.solver.solve(params, *regrid(nlp_c, self.nlp, rc.x, rc.lam_x, rc.lam_g))
+                if res.succeeded:
+                    return res, before
+                before.append(res)
+                failed, what = res, "the run's grid from the coarse solution"
+            else:
+                counts = "/".join(str(n) for n in self.coarse_intervals)
+                failed, what = rc, f"the coarse grid ({counts} intervals)"
+            # the event covers the coarse start's solves (the gait's own event, the rest)
+            self.progress(Event("retry", speed, slope, failed.status.name,
+                                sum(r.iterations for r in before),
+                                sum(r.wall_time_s for r in before), False, self._done, self._total,
+                                f"coarse start: {what}: IPOPT {failed.ipopt_status}; solving "
+                                "from the initial guess"))
+        return self.solver.solve(params, seed_guess(self.nlp, speed, slope)), before
+
     def _report(self, kind, gait, message=""):
         st = gait.solve_stats
-        self.progress(Event(kind, gait.speed_target, gait.slope, gait.status,
-                            st.get("iterations", 0), st.get("wall_time_s", 0.0), gait.accepted,
-                            self._done, self._total, message or gait.reason))
+        it, wall = st.get("iterations", 0), st.get("wall_time_s", 0.0)
+        if st.get("warm_start") and st.get("coarse_start_status") == "Solve_Succeeded":
+            # started from its coarse solution: both solves are the gait's own
+            it += st["coarse_start_iterations"]
+            wall += st["coarse_start_wall_time_s"]
+        self.progress(Event(kind, gait.speed_target, gait.slope, gait.status, it, wall,
+                            gait.accepted, self._done, self._total, message or gait.reason))
 
     def _step(self, speed, slope, warm: Gait | None, depth: int,
               guess: Gait | None = None) -> Gait:
@@ -287,8 +350,10 @@ class LibraryBuilder:
             result.failures.extend(fails)
         result.gaits.sort(key=lambda g: (g.slope, g.speed_target))
         result.wall_time_s = time.perf_counter() - t0
-        # the IPOPT instances are built at their first solve (in this process)
-        result.build_time_s = self.build_time_s + self.solver.instance_build_time_s
+        # the IPOPT instances (and a coarse start's NLP) are built at their first solve
+        result.build_time_s = (self.build_time_s + self.solver.instance_build_time_s
+                               + self.coarse_build_time_s
+                               + (self._coarse[1].instance_build_time_s if self._coarse else 0))
         return result
 
     def _chains_in_workers(self, tasks, callback, workers: int):
@@ -356,6 +421,21 @@ class LibraryBuilder:
         finally:
             inbox.close()
             inbox.join_thread()
+
+
+def _coarse_intervals(problem: GaitProblem, n: int | None) -> list[int] | None:
+    """Each domain's intervals on the coarse grid of ``solver.coarse_start_intervals`` = ``n``
+    (the domain with the most gets n, the others in proportion, at least 1); None when off.
+    Raises ConfigError (key ``solver.coarse_start_intervals``) if n is not below that domain's
+    count."""
+    if n is None:
+        return None
+    fine = [d.n_intervals for d in problem.domains]
+    if n >= max(fine):
+        raise ConfigError.single(None, "solver.coarse_start_intervals", "must be fewer than the "
+                                 f"intervals of the run's finest domain grid ({max(fine)})", n,
+                                 f"1 to {max(fine) - 1}")
+    return [max(1, round(n * k / max(fine))) for k in fine]
 
 
 def secant_guess(prev: Gait, last: Gait, target: float, lbx=None, ubx=None,

@@ -43,11 +43,12 @@ solver:
   # three slopes (library.slopes_rad=[0, 0.05, -0.05]) the library takes 7.3 s instead of 14.7 s
   retry_max_iter: 100
   # a cold solve (the seed) first solves the gait on 5 intervals from the initial guess and starts
-  # the 25 from that solution: 16-22 + 4-9 iterations, the ten speeds' cold solves 0.5x the time,
+  # the 25 from that solution: 13-22 + 4-9 iterations, the ten speeds' cold solves 0.5x the time,
   # the same optima to 1e-8 in q (benchmarks/bench_rabbit_library.py)
   coarse_start_intervals: 5
-  # IPOPT's Functions compiled to C once (13 s at the first run) and loaded from the cache after
-  # it: the library process takes 1.15 s instead of 1.85 s, the same gaits bit for bit
+  # IPOPT's Functions compiled to C once (13-20 s at the first run, both grids) and loaded from
+  # the cache after it: the library process takes 1.15 s instead of 1.85 s, the same gaits bit
+  # for bit
   derivatives: compiled
 library:
   speeds_mps: [0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85, 0.95, 1.05]

@@ -46,7 +46,7 @@ solver:
   # the 25 from that solution: 13-22 + 4-9 iterations, the ten speeds' cold solves 0.5x the time,
   # the same optima to 1e-8 in q (benchmarks/bench_rabbit_library.py)
   coarse_start_intervals: 5
-  # IPOPT's Functions compiled to C once (13-20 s at the first run, both grids) and loaded from
+  # IPOPT's Functions compiled to C once (15-25 s at the first run, both grids) and loaded from
   # the cache after it: the library process takes 1.15 s instead of 1.85 s, the same gaits bit
   # for bit
   derivatives: compiled

@@ -2,7 +2,9 @@
 coarse start of a cold solve (``solver.coarse_start_intervals``) built on it.
 
 Checked: moving onto the same grid changes nothing (primal, bound and constraint multipliers);
-the multipliers of a coarse solution, moved by their quadrature weights, approximate those the
+between exo8's three-domain grids the domain ends, the blocks of the whole step and the node rows'
+multiplier densities at the ends are kept; the hand-written Hermite interpolant is scipy's; the
+multipliers of a coarse solution, moved by their quadrature weights, approximate those the
 finer grid's own solve finds (a node row's multiplier halves when the grid's step does); a coarse
 start reaches the gait a cold solve finds, and counts its solves; a failed coarse start is
 reported and the gait solved from the initial guess; a coarse grid no coarser than the run's is
@@ -79,6 +81,50 @@ def test_regrid_onto_the_same_grid_changes_nothing(method, dynamics, rng):
     assert np.allclose(x2, x, rtol=0, atol=1e-12)
     assert np.allclose(lam_x2, lam_x, rtol=0, atol=1e-12)
     assert np.allclose(lam_g2, lam_g, rtol=0, atol=1e-12)
+
+
+def test_regrid_between_multi_domain_grids_keeps_ends_and_step_blocks():
+    """exo8 (heel, flat, toe: 6/12/8 intervals) from its coarse grid (3/6/4, what
+    ``coarse_start_intervals: 6`` makes) to its own: every node block keeps its values at each
+    domain's first and last node, the blocks of the whole step (T, alpha, beta, dq_plus, ...) are
+    copied, and a node row's multipliers keep their density (lam / weight) at the domain ends."""
+    run = ROOT / "configs" / "runs" / "exo8.yaml"
+    cfg = load_run_config(run)
+    model = load_model(cfg.model_path(run))
+    b = LibraryBuilder(model, load_run_config(run, ["solver.coarse_start_intervals=6"]))
+    assert b.coarse_intervals == [3, 6, 4]
+    coarse, fine = b.coarse()[0], b.nlp
+    rng = np.random.default_rng(7)
+    lo, hi = coarse.layout.lower(), coarse.layout.upper()
+    x = np.clip(rng.normal(size=coarse.n_x), np.maximum(lo, -3), np.minimum(hi, 3))
+    lam_g = rng.normal(size=coarse.constraints.size)
+    x2, _, lam_g2 = regrid(coarse, fine, x, np.zeros(coarse.n_x), lam_g)
+    src, dst = coarse.layout.unpack(x), fine.layout.unpack(x2)
+    for name, blk in fine.layout.blocks.items():
+        if blk.nodes is None:
+            assert np.array_equal(dst[name], src[name]), name
+        else:
+            ends = np.clip(src[name][:, [0, -1]], blk.lb[:, [0, -1]], blk.ub[:, [0, -1]])
+            assert np.allclose(dst[name][:, [0, -1]], ends, rtol=0, atol=1e-12), name
+    def end_densities(nlp, lam):
+        """{(domain, first or last node): dynamics-row multipliers / the node's weight}"""
+        out = {}
+        c = nlp.constraints
+        for name, where, off, expr in zip(c.names, c.where, c.offsets, c.exprs):
+            if where is None or where[1] != "node" or not name.split("[")[0].endswith(
+                    ".dynamics"):
+                continue
+            d, _, k = where
+            last = nlp.grids[d].n_nodes - 1
+            if k in (0, last):
+                w = nlp.grids[d].quadrature_weights()[k]
+                out[(d, k == last)] = lam[off:off + expr.shape[0]] / w
+        return out
+
+    before, after = end_densities(coarse, lam_g), end_densities(fine, lam_g2)
+    assert sorted(before) == sorted(after) == [(d, e) for d in range(3) for e in (False, True)]
+    for key, dens in before.items():
+        assert np.allclose(after[key], dens, rtol=1e-12, atol=1e-12), key
 
 
 @pytest.mark.parametrize("dynamics", ["reduced", "implicit"])

@@ -4,7 +4,10 @@ Run:  python benchmarks/bench_ipopt_options.py [--speeds 0.15,0.35,0.55,0.75,0.9
           [--option '{"ipopt.mumps_pivtol": 1e-8}' ...]
           [--set 'transcription.dynamics=implicit;transcription.lifted_phase=false' ...]
 
-Cold solves (each from the initial guess) of configs/runs/rabbit.yaml at the given speeds, first
+Cold solves (each from the initial guess, on the run's 25 intervals alone: the run's coarse start
+is turned off, so that the options reach the one cold instance that solves; a ``--set
+solver.coarse_start_intervals=5`` variant puts it back, counted whole) of
+configs/runs/rabbit.yaml at the given speeds, first
 with the run's solver settings, then with each ``--option`` (a JSON object of nlpsol options merged
 into the cold instance's) — by default the candidates measured for the README: MUMPS pivot
 tolerances, the adaptive barrier update, a limited-memory Hessian and the SPRAL linear solver.
@@ -30,11 +33,13 @@ import casadi as ca
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from gaitopt.library.gait import solve_totals  # noqa: E402
 from gaitopt.library.sweep import LibraryBuilder  # noqa: E402
 from gaitopt.model import load_model  # noqa: E402
 from gaitopt.runconfig import load_run_config  # noqa: E402
 
 RUN = ROOT / "configs" / "runs" / "rabbit.yaml"
+ALONE = "solver.coarse_start_intervals=null"   # cold solves on the run's grid alone
 CANDIDATES = [{"ipopt.mumps_pivtol": 1e-8}, {"ipopt.mumps_pivtol": 1e-4},
               {"ipopt.mu_strategy": "adaptive"},
               {"ipopt.hessian_approximation": "limited-memory"},
@@ -57,8 +62,8 @@ def run_variant(model, cfg, speeds, extra: dict):
     rows = []
     for v in speeds:
         g = b.solve(v, model.slope)
-        st = g.solve_stats
-        rows.append((v, st["iterations"], st["wall_time_s"], g.status, g.objective))
+        _, it, dt = solve_totals(g.solve_stats)   # a coarse start's solve included
+        rows.append((v, it, dt, g.status, g.objective))
     return rows, build
 
 
@@ -68,11 +73,12 @@ def main() -> None:
     ap.add_argument("--option", action="append", help="JSON object of nlpsol options")
     ap.add_argument("--set", action="append", default=[], help="run-file override variant")
     a = ap.parse_args()
-    cfg = load_run_config(RUN)
+    cfg = load_run_config(RUN, [ALONE])
     model = load_model(cfg.model_path(RUN))
     speeds = [float(v) for v in a.speeds.split(",")]
     variants = [(json.dumps(json.loads(o)), cfg, json.loads(o)) for o in a.option or []]
-    variants += [(f"--set {kv}", load_run_config(RUN, kv.split(";")), {}) for kv in a.set]
+    variants += [(f"--set {kv}", load_run_config(RUN, [ALONE] + kv.split(";")), {})
+                 for kv in a.set]
     if not variants:
         variants = [(json.dumps(o), cfg, o) for o in CANDIDATES]
     base, b_build = run_variant(model, cfg, speeds, {})

@@ -7,7 +7,8 @@ Builds the library of ``configs/runs/<run>.yaml`` in this process (the NLP and i
 instances once per variant, the sweep as ``gaitopt generate`` runs it: seed, warm-started
 chains, retries, checks) first with the run file's settings, then with each ``--baseline``
 override (``key=value[;key=value...]``, keys of the run file). Printed per variant and gait:
-IPOPT status, iterations, wall time of the solve, accepted or not; then the seed's and the warm
+IPOPT status, iterations and wall time of all the gait's solves (a coarse start's and a retry's
+included), accepted or not; then the seed's and the warm
 gaits' times, the whole sweep, and each baseline's ratio to the run's settings; and whether the
 variants reach the same gaits (largest cost difference, relative).
 
@@ -28,6 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from gaitopt.library.gait import solve_totals  # noqa: E402
 from gaitopt.library.sweep import LibraryBuilder  # noqa: E402
 from gaitopt.model import load_model  # noqa: E402
 from gaitopt.runconfig import load_run_config  # noqa: E402
@@ -57,9 +59,9 @@ def main() -> int:
         results.append((name, res, wall))
         print(f"== {a.run}, {name}")
         for g in res.gaits:
-            st = g.solve_stats
+            _, it, dt = solve_totals(g.solve_stats)   # every solve of the gait
             print(f"  v={g.speed_target:.3f} slope={g.slope:+.3f}: {g.status:<10} "
-                  f"{st['iterations']:4d} it {st['wall_time_s']:7.3f} s cost {g.objective:.6g}")
+                  f"{it:4d} it {dt:7.3f} s cost {g.objective:.6g}")
         for f in res.failures:
             print(f"  v={f.speed_target:.3f} slope={f.slope:+.3f}: FAILED {f.status} "
                   f"{f.iterations} it ({f.reason})")
@@ -70,9 +72,9 @@ def main() -> int:
     width = max(len(name) for name, _, _ in results)
     for name, res, wall in results:
         seed = [g for g in res.gaits if abs(g.speed_target - seed_v) < 1e-12]
-        warm = [g.solve_stats["wall_time_s"] for g in res.gaits
+        warm = [solve_totals(g.solve_stats)[2] for g in res.gaits
                 if abs(g.speed_target - seed_v) > 1e-12]
-        s = f"{seed[0].solve_stats['wall_time_s']:7.3f}" if seed else "  (failed)"
+        s = f"{solve_totals(seed[0].solve_stats)[2]:7.3f}" if seed else "  (failed)"
         w = f"{statistics.median(warm):7.3f}" if warm else "      -"
         print(f"  {name:<{width}} {s}   {w}      {wall:6.2f}   {wall / ref_sweep:5.2f}x"
               + (f"   ({len(res.failures)} failed)" if res.failures else ""))

@@ -102,7 +102,8 @@ class LibraryBuilder:
     # ---------------------------------------------------------------------------- one gait
     def solve(self, speed: float, slope: float, warm: Gait | None = None,
               retry: bool = False) -> Gait:
-        """Solve one gait and check it. ``warm``: a neighbouring gait to start from;
+        """Solve one gait and check it. ``warm``: a neighbouring gait to start from (None: from
+        the initial guess, after the run's coarse start if it has one, :meth:`_cold`);
         ``retry``: ``warm`` is a primal point restarted after a failed warm start (IPOPT's
         iterations capped at ``solver.retry_max_iter``)."""
         before: list = []   # the coarse start's solves (a cold solve with coarse_start_intervals)

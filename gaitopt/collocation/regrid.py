@@ -17,9 +17,10 @@ the domains' numbers of intervals differ):
   domain's duration (dx/dtau = T dx/dt), the others piecewise linearly; then clipped to the
   bounds of ``dst``;
 * multipliers. A node row's multiplier, and a node variable's bound multiplier, carries the
-  quadrature weight of its node (the cost is T sum_k w_k l_k, eq. of the cost in
-  :mod:`transcription`): lam_k / w_k is what is interpolated and the result is multiplied by the
-  new node's weight. An interval's integral defect (x_{k+1} - x_k - h/6 (...)) has a multiplier
+  quadrature weight of its node (the cost is T sum_k w_k l_k, as
+  :mod:`gaitopt.collocation.transcription` writes it, so the stationarity rows of node k scale
+  with w_k): lam_k / w_k is what is interpolated and the result is multiplied by the new node's
+  weight. An interval's integral defect (x_{k+1} - x_k - h/6 (...)) has a multiplier
   of the order of the costate, independent of h: interpolated at the interval midpoints as it
   is. A midpoint row (Hermite-Simpson's interpolation defect) scales with h: lam / h is
   interpolated. Rows of the whole step are copied.

@@ -14,7 +14,8 @@ of that.
 
 Printed: build times; per-gait median wall time of cold solves (each from its initial guess: the
 run's coarse start on 5 intervals and the 25 from its solution, both solves counted; and, for
-comparison, the 25 intervals alone from the initial guess) and of warm-started sweep steps; the ratios baseline / gaitopt for each baseline; IPOPT's time in
+comparison, the 25 intervals alone from the initial guess) and of warm-started sweep steps; the
+ratios baseline / gaitopt for each baseline; IPOPT's time in
 function evaluation versus its own linear algebra; and the wall time of the whole shipped library as a process
 (``gaitopt generate``: NLP build, solves, checks and the HDF5 file), four times in a fresh
 compiled-derivatives cache (the first run compiles, the other three load) and three times with
@@ -40,6 +41,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from plain_baseline import solve_plain  # noqa: E402
 
+from gaitopt.library.gait import solve_totals  # noqa: E402
 from gaitopt.library.io import read_library  # noqa: E402
 from gaitopt.library.sweep import LibraryBuilder  # noqa: E402
 from gaitopt.model import load_model  # noqa: E402
@@ -74,9 +76,10 @@ def main() -> None:
     for v in speeds:
         g = b.solve(v, model.slope)
         st = g.solve_stats
-        cold.append(st.get("total_wall_time_s", st["wall_time_s"]))
+        _, it, wall = solve_totals(st)   # the coarse start's solve included
+        cold.append(wall)
         cold_eval.append(st["eval_time_s"] + st.get("coarse_start_eval_time_s", 0.0))
-        cold_it.append(st.get("total_iterations", st["iterations"]))
+        cold_it.append(it)
         gaits[v] = g
         parts = (f" = {st['coarse_start_iterations']} on {st['coarse_start_intervals']} "
                  f"intervals ({st['coarse_start_wall_time_s']:.3f} s) + {st['iterations']}"

@@ -73,10 +73,9 @@ def _weights(nlp: GaitNLP) -> list[np.ndarray]:
     return [g.quadrature_weights() for g in nlp.grids]
 
 
-def regrid_primal(src: GaitNLP, dst: GaitNLP, x) -> np.ndarray:
+def _primal(src: GaitNLP, dst: GaitNLP, x) -> np.ndarray:
     """Primal vector of ``src`` (n_x(src),) -> primal vector of ``dst`` (n_x(dst),), within
     ``dst``'s bounds (see the module docstring)."""
-    _check_compatible(src, dst)
     vals = src.layout.unpack(np.asarray(x, float))
     out = {}
     for name, blk in dst.layout.blocks.items():
@@ -92,11 +91,9 @@ def regrid_primal(src: GaitNLP, dst: GaitNLP, x) -> np.ndarray:
     return dst.layout.pack(out)
 
 
-def regrid_bound_multipliers(src: GaitNLP, dst: GaitNLP, lam_x) -> np.ndarray:
+def _bound_multipliers(src: GaitNLP, dst: GaitNLP, lam_x, ws, wd) -> np.ndarray:
     """IPOPT's bound multipliers (n_x(src),) -> (n_x(dst),): a node block's by weight density."""
-    _check_compatible(src, dst)
     vals = src.layout.unpack(np.asarray(lam_x, float))
-    ws, wd = _weights(src), _weights(dst)
     out = {}
     for name, blk in dst.layout.blocks.items():
         v = vals[name]
@@ -122,9 +119,8 @@ def _row_groups(nlp: GaitNLP) -> dict:
     return grid, whole
 
 
-def regrid_constraint_multipliers(src: GaitNLP, dst: GaitNLP, lam_g) -> np.ndarray:
+def _constraint_multipliers(src: GaitNLP, dst: GaitNLP, lam_g, ws, wd) -> np.ndarray:
     """IPOPT's constraint multipliers (n_g(src),) -> (n_g(dst),) (see the module docstring)."""
-    _check_compatible(src, dst)
     lam_g = np.asarray(lam_g, float)
     gs_rows, ws_rows = _row_groups(src)
     gd_rows, wd_rows = _row_groups(dst)
@@ -137,7 +133,6 @@ def regrid_constraint_multipliers(src: GaitNLP, dst: GaitNLP, lam_g) -> np.ndarr
             raise ValueError(f"regrid: constraint {name!r} has {sn} rows in one NLP, {n} in the "
                              "other")
         out[off:off + n] = lam_g[so:so + n]
-    ws, wd = _weights(src), _weights(dst)
     for key, rows in gd_rows.items():
         _, d, place = key
         srows = gs_rows[key]
@@ -161,7 +156,10 @@ def regrid_constraint_multipliers(src: GaitNLP, dst: GaitNLP, lam_g) -> np.ndarr
 
 
 def regrid(src: GaitNLP, dst: GaitNLP, x, lam_x, lam_g):
-    """(x, lam_x, lam_g) of a solution of ``src`` -> the same for ``dst``: a primal-dual start
-    for IPOPT's warm instance on the other grid."""
-    return (regrid_primal(src, dst, x), regrid_bound_multipliers(src, dst, lam_x),
-            regrid_constraint_multipliers(src, dst, lam_g))
+    """(x (n_x,), lam_x (n_x,), lam_g (n_g,)) of a solution of ``src`` -> the same for ``dst``: a
+    primal-dual start for IPOPT's warm instance on the other grid. Raises ValueError when the
+    two NLPs differ in more than their numbers of intervals."""
+    _check_compatible(src, dst)
+    ws, wd = _weights(src), _weights(dst)     # each domain's quadrature weights (K_d,)
+    return (_primal(src, dst, x), _bound_multipliers(src, dst, lam_x, ws, wd),
+            _constraint_multipliers(src, dst, lam_g, ws, wd))

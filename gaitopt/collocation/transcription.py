@@ -104,9 +104,8 @@ class GaitNLP:
             raise ValueError(f"intervals: one count >= 1 per domain ({len(problem.domains)}), "
                              f"not {intervals!r}")
         # intervals: a grid of its own instead of the run's (a coarse start, :mod:`regrid`)
-        self.grids = [Grid(method, int(n) if intervals is not None else d.n_intervals)
-                      for n, d in zip(intervals or [None] * len(problem.domains),
-                                      problem.domains)]
+        counts = intervals if intervals is not None else [d.n_intervals for d in problem.domains]
+        self.grids = [Grid(method, int(n)) for n in counts]
         self._reductions: dict = {}
         self._traj_fun: ca.Function | None = None
         self._build()

@@ -73,35 +73,37 @@ def _weights(nlp: GaitNLP) -> list[np.ndarray]:
     return [g.quadrature_weights() for g in nlp.grids]
 
 
+def _per_block(src: GaitNLP, dst: GaitNLP, vec, node_move) -> np.ndarray:
+    """A vector laid out as ``src``'s decision vector (n_x(src),) -> laid out as ``dst``'s: the
+    blocks of the whole step copied, each node block through ``node_move(block, values, src's
+    blocks)`` (values (rows, K_src) -> (rows, K_dst))."""
+    vals = src.layout.unpack(np.asarray(vec, float))
+    return dst.layout.pack({name: (vals[name] if blk.nodes is None
+                                   else node_move(blk, vals[name], vals))
+                            for name, blk in dst.layout.blocks.items()})
+
+
 def _primal(src: GaitNLP, dst: GaitNLP, x) -> np.ndarray:
     """Primal vector of ``src`` (n_x(src),) -> primal vector of ``dst`` (n_x(dst),), within
     ``dst``'s bounds (see the module docstring)."""
-    vals = src.layout.unpack(np.asarray(x, float))
-    out = {}
-    for name, blk in dst.layout.blocks.items():
-        v = vals[name]
-        if blk.nodes is not None:
-            d = blk.nodes
-            gs, gd = src.grids[d], dst.grids[d]
-            slopes = None
-            if blk.rate is not None and blk.rate in vals:
-                slopes = vals[blk.rate] * float(vals[f"d{d}.T"].reshape(-1)[0])
-            v = _node_interp(gs.tau, gd.tau, v, slopes)
-        out[name] = np.clip(v, blk.lb, blk.ub)
-    return dst.layout.pack(out)
+    def move(blk, v, vals):
+        d = blk.nodes
+        slopes = None
+        if blk.rate is not None and blk.rate in vals:
+            slopes = vals[blk.rate] * float(vals[f"d{d}.T"].reshape(-1)[0])
+        return _node_interp(src.grids[d].tau, dst.grids[d].tau, v, slopes)
+
+    moved = _per_block(src, dst, x, move)
+    return np.clip(moved, dst.layout.lower(), dst.layout.upper())
 
 
 def _bound_multipliers(src: GaitNLP, dst: GaitNLP, lam_x, ws, wd) -> np.ndarray:
     """IPOPT's bound multipliers (n_x(src),) -> (n_x(dst),): a node block's by weight density."""
-    vals = src.layout.unpack(np.asarray(lam_x, float))
-    out = {}
-    for name, blk in dst.layout.blocks.items():
-        v = vals[name]
-        if blk.nodes is not None:
-            d = blk.nodes
-            v = _node_interp(src.grids[d].tau, dst.grids[d].tau, v / ws[d]) * wd[d]
-        out[name] = v
-    return dst.layout.pack(out)
+    def move(blk, v, vals):
+        d = blk.nodes
+        return _node_interp(src.grids[d].tau, dst.grids[d].tau, v / ws[d]) * wd[d]
+
+    return _per_block(src, dst, lam_x, move)
 
 
 def _row_groups(nlp: GaitNLP) -> dict:

@@ -193,20 +193,32 @@ class GaitChecker:
         return float(viol.max(initial=0.0))
 
     def accept(self, residuals: dict) -> tuple[bool, str]:
-        """The acceptance rule: every residual within its tolerance."""
+        """The acceptance rule: every residual within its tolerance. Returns (accepted, reason);
+        the reason names each failed residual with its value, its limit and the run file's key
+        that sets the limit, e.g. ``outputs_y2=0.0042 > 0.001 (checks.outputs_tol)``."""
         lim = self.limits
-        tests = [("dynamics", residuals["dynamics"] <= lim.dynamics_tol),
-                 ("periodicity", residuals["periodicity"] <= lim.periodicity_tol),
-                 ("guard", residuals["guard"] <= lim.guard_tol),
-                 ("outputs_y2", residuals["outputs_y2"] <= lim.outputs_tol),
-                 ("outputs_dy2", residuals["outputs_dy2"] <= lim.outputs_rate_tol),
-                 ("contact", residuals["contact"] <= lim.contact_tol * self.weight),
-                 ("clearance", residuals["clearance"] >= -lim.clearance_tol),
-                 ("transversal", residuals["transversal"] == 1.0)]
-        failed = [name for name, ok in tests if not ok]
+        r = residuals
+        force = lim.contact_tol * self.weight
+        # (residual, passes, the limit as the reason states it)
+        tests = [("dynamics", r["dynamics"] <= lim.dynamics_tol,
+                  f"> {lim.dynamics_tol:.3g} (checks.dynamics_tol)"),
+                 ("periodicity", r["periodicity"] <= lim.periodicity_tol,
+                  f"> {lim.periodicity_tol:.3g} (checks.periodicity_tol)"),
+                 ("guard", r["guard"] <= lim.guard_tol,
+                  f"> {lim.guard_tol:.3g} m (checks.guard_tol)"),
+                 ("outputs_y2", r["outputs_y2"] <= lim.outputs_tol,
+                  f"> {lim.outputs_tol:.3g} (checks.outputs_tol)"),
+                 ("outputs_dy2", r["outputs_dy2"] <= lim.outputs_rate_tol,
+                  f"> {lim.outputs_rate_tol:.3g} (checks.outputs_rate_tol)"),
+                 ("contact", r["contact"] <= force,
+                  f"> {force:.3g} N, {lim.contact_tol:.3g} of the weight (checks.contact_tol)"),
+                 ("clearance", r["clearance"] >= -lim.clearance_tol,
+                  f"< {-lim.clearance_tol:.3g} m (checks.clearance_tol)"),
+                 ("transversal", r["transversal"] == 1.0,
+                  "(the guard is not crossed downwards)")]
+        failed = [f"{name}={r[name]:.3g} {limit}" for name, ok, limit in tests if not ok]
         if failed:
-            return False, "check failed: " + ", ".join(
-                f"{f}={residuals[f]:.3g}" for f in failed)
+            return False, "check failed: " + ", ".join(failed)
         return True, ""
 
 

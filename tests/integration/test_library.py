@@ -43,6 +43,32 @@ def test_all_three_gaits_accepted(small_library):
         assert r["transversal"] == 1.0
 
 
+def test_a_failed_check_names_the_residual_its_limit_and_the_key(small_library):
+    """The acceptance rule on an accepted gait's residuals, each pushed past its limit in turn:
+    the reason gives the value, the limit and the run-file key that sets it."""
+    from gaitopt.verify.checks import CheckLimits, GaitChecker
+
+    cfg = load_run_config(RUN)
+    model = load_model(cfg.model_path(RUN))
+    checker = GaitChecker(model, CheckLimits.from_config(cfg))
+    good = small_library.sweep.gaits[0].residuals
+    assert checker.accept(good) == (True, "")
+    weight = model.spec.total_mass * model.gravity
+    cases = {"dynamics": (0.0123, "dynamics=0.0123 > 0.005 (checks.dynamics_tol)"),
+             "outputs_y2": (0.0042, "outputs_y2=0.0042 > 0.001 (checks.outputs_tol)"),
+             "outputs_dy2": (0.045, "outputs_dy2=0.045 > 0.03 (checks.outputs_rate_tol)"),
+             "contact": (weight, f"> {2e-3 * weight:.3g} N, 0.002 of the weight "
+                                 "(checks.contact_tol)"),
+             "clearance": (-0.01, "clearance=-0.01 < -0.001 m (checks.clearance_tol)"),
+             "transversal": (0.0, "transversal=0 (the guard is not crossed downwards)")}
+    for key, (value, text) in cases.items():
+        ok, reason = checker.accept({**good, key: value})
+        assert not ok and reason.startswith("check failed: ") and text in reason, reason
+    ok, reason = checker.accept({**good, "guard": 1e-3, "periodicity": 1e-3})
+    assert "guard=0.001 > 1e-06 m (checks.guard_tol)" in reason
+    assert "periodicity=0.001 > 1e-06 (checks.periodicity_tol)" in reason
+
+
 def test_gait_is_periodic_through_the_impact_map(small_library):
     model = load_model(ROOT / "configs" / "models" / "rabbit.yaml")
     g = small_library.sweep.gaits[1]

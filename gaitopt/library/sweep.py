@@ -253,6 +253,50 @@ class LibraryBuilder:
             x = res.x
         return Gait(**{**start.__dict__, "x": x, "lam_x": None, "lam_g": None})
 
+    def _seed(self, seed_v, slope, speeds, have, seeds, solved_seeds):
+        """The seed gait of one slope: solved at ``seed_v`` (from the nearest slope's seed, a
+        ``library.seed_from`` gait or the initial guess); if it fails, the
+        ``library.seed_fallback`` speeds nearest to it are solved in turn from the initial guess
+        (or their nearest ``seed_from`` gait) until one is accepted, each failure reported as a
+        retry (the chains then reach the failed speeds from their neighbours). A resumed run's
+        gait at one of those speeds (``have``) is taken as it is. Returns (the seed, or the
+        last failed attempt; the failures of all attempts when none was accepted, else [];
+        the work of the failed attempts, (attempts, iterations, s) each)."""
+        lib = self.cfg.library
+        # nearest first; equal distances (to 1e-9 m/s) in the list's order, the slower first
+        others = sorted((v for v in speeds if v != seed_v),
+                        key=lambda v: round(abs(v - seed_v), 9))
+        candidates = [seed_v] + others[:lib.seed_fallback]
+        for v in candidates:   # a resumed run continues from the seed it had
+            if (round(v, 12), round(slope, 12)) in have:
+                return have[(round(v, 12), round(slope, 12))], [], []
+        tried: list[Failure] = []
+        spent: list[tuple[int, int, float]] = []
+        seed = None
+        for v in candidates:
+            start, guess = None, None
+            if seeds:
+                start = min(seeds, key=lambda g: (abs(g.slope - slope),
+                                                  abs(g.speed_target - v)))
+                if lib.seed_stages > 1:
+                    start = self._staged(v, slope, start, lib.seed_stages)
+            elif v == seed_v:
+                # from the nearest slope's seed, predicted through the one beyond it
+                start, before = _seed_start(solved_seeds, slope)
+                if before is not None and lib.predictor == "secant":
+                    guess = secant_guess(before, start, slope, self.solver.lbx,
+                                         self.solver.ubx, along="slope")
+            seed = self._step(v, slope, start, 0, guess)
+            if seed.accepted:
+                return seed, [], spent
+            tried.append(_failure(seed))
+            spent.append(solve_totals(seed.solve_stats))
+            if len(tried) < len(candidates):
+                nxt = candidates[len(tried)]
+                self._report("retry", seed, f"seed at {v:g} m/s: {seed.reason}; solving "
+                             f"{nxt:g} m/s as the seed")
+        return seed, tried, spent
+
     def chain(self, speeds: list[float], slope: float, start: Gait,
               callback: Callable | None = None,
               before: Gait | None = None) -> tuple[list[Gait], list[Failure]]:
@@ -299,37 +343,36 @@ class LibraryBuilder:
         solved_seeds: list[Gait] = []   # accepted seeds of the slopes so far
         tasks = []   # (speeds to solve, slope, start gait, gait before it): independent chains
         for slope in slopes:
-            key = (round(seed_v, 12), round(slope, 12))
-            if key in have:
-                seed = have[key]
-            else:
-                # from the nearest slope's seed, predicted through the one beyond it
-                start, before = _seed_start(solved_seeds, slope)
-                guess = None
-                if seeds:
-                    start = min(seeds, key=lambda g: (abs(g.slope - slope),
-                                                      abs(g.speed_target - seed_v)))
-                    if lib.seed_stages > 1:
-                        start = self._staged(seed_v, slope, start, lib.seed_stages)
-                elif before is not None and lib.predictor == "secant":
-                    guess = secant_guess(before, start, slope, self.solver.lbx,
-                                         self.solver.ubx, along="slope")
-                seed = self._step(seed_v, slope, start, 0, guess)
-                callback(seed if seed.accepted else _failure(seed))
+            seed, tried, spent = self._seed(seed_v, slope, speeds, have, seeds, solved_seeds)
             self._done += 1
-            self._report("gait" if seed.accepted else "failure", seed)
             if not seed.accepted:
-                result.failures.append(_failure(seed))
+                self._report("failure", seed)
+                for f in tried:
+                    callback(f)
+                result.failures.extend(tried)
+                names = ", ".join(f"{f.speed_target:g}" for f in tried)
                 for v in speeds:
-                    if v != seed_v:
-                        result.failures.append(Failure(v, slope, "NOT_ATTEMPTED", "",
-                                                       "no seed gait at this slope"))
+                    if v not in {f.speed_target for f in tried}:
+                        result.failures.append(Failure(
+                            v, slope, "NOT_ATTEMPTED", "",
+                            f"no seed gait at this slope (tried {names} m/s)"))
                         self._done += 1
+                self._done += len(tried) - 1
                 continue
+            if spent:   # the failed seed attempts' work is the seed's
+                a, it, wall = solve_totals(seed.solve_stats)
+                seed.solve_stats.update(attempts=a + sum(x[0] for x in spent),
+                                        total_iterations=it + sum(x[1] for x in spent),
+                                        total_wall_time_s=wall + sum(x[2] for x in spent))
+            if (round(seed.speed_target, 12), round(slope, 12)) not in have:
+                callback(seed)
+            self._report("gait", seed)
+            seed_at = seed.speed_target
             result.gaits.append(seed)
-            solved_seeds.append(seed)
-            up = [v for v in speeds if v > seed_v]
-            down = [v for v in reversed(speeds) if v < seed_v]
+            if seed_at == seed_v:
+                solved_seeds.append(seed)
+            up = [v for v in speeds if v > seed_at]
+            down = [v for v in reversed(speeds) if v < seed_at]
             for part in (up, down):
                 todo = [v for v in part if (round(v, 12), round(slope, 12)) not in have]
                 reused = [have[(round(v, 12), round(slope, 12))] for v in part
@@ -338,7 +381,7 @@ class LibraryBuilder:
                 self._done += len(reused)
                 # continue from the furthest finished gait of this chain (and the one before
                 # it, for the predictor)
-                line = [seed] + sorted(reused, key=lambda g: abs(g.speed_target - seed_v))
+                line = [seed] + sorted(reused, key=lambda g: abs(g.speed_target - seed_at))
                 if todo:
                     tasks.append((todo, slope, line[-1], line[-2] if len(line) > 1 else None))
         if lib.workers > 1 and len(tasks) > 1:

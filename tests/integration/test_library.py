@@ -588,3 +588,52 @@ def test_a_failed_step_retries_through_an_intermediate_speed_and_counts_the_work
                                                  (0.6, 0.55), (0.6, 0.55)]
     # the failure's iterations are those of all the attempts, the intermediate gait's included
     assert res.failures[0].iterations == sum(it for _, _, it in solves[1:])
+
+
+def test_a_failed_seed_falls_back_to_the_nearest_speeds(monkeypatch):
+    """The seed speed's cold solve fails (planted: the 0.5 m/s gait solved from the initial
+    guess is marked failed): the nearest speed, 0.4 m/s (nearer than 0.6; equal distances keep
+    the list's order), is solved cold as the seed, the chains start from it and reach 0.5 m/s
+    from 0.4 m/s, where it is accepted. The retry names both speeds, the seed's statistics count
+    the failed attempt, and the progress count ends at the number of speeds. With every cold solve
+    failing, ``seed_fallback`` other speeds are tried and the rest are not attempted; with
+    ``seed_fallback: 0`` only the seed speed is."""
+    over = ["library.speeds_mps=[0.4,0.5,0.6]", "library.seed_speed_mps=0.5"]
+    real = LibraryBuilder.solve
+    solves = []
+
+    def planted(cold_fails):
+        def solve(self, speed, slope, warm=None, retry=False):
+            g = real(self, speed, slope, warm, retry)
+            solves.append((speed, None if warm is None else round(warm.speed_target, 3)))
+            if warm is None and speed in cold_fails:
+                g.accepted, g.reason = False, "planted failure"
+            return g
+        return solve
+
+    monkeypatch.setattr(LibraryBuilder, "solve", planted({0.5}))
+    events, items = [], []
+    cfg = load_run_config(RUN, over)
+    b = LibraryBuilder(load_model(cfg.model_path(RUN)), cfg, events.append)
+    res = b.run(on_gait=items.append)
+    assert solves == [(0.5, None), (0.4, None), (0.5, 0.4), (0.6, 0.5)]
+    assert [g.speed_target for g in res.gaits] == [0.4, 0.5, 0.6] and not res.failures
+    retry = [e.message for e in events if e.kind == "retry"]
+    assert retry == ["seed at 0.5 m/s: planted failure; solving 0.4 m/s as the seed"]
+    seed = res.gaits[0]
+    assert seed.solve_stats["attempts"] == 2
+    assert seed.solve_stats["total_iterations"] > seed.solve_stats["iterations"]
+    assert [e.done for e in events if e.kind != "retry"] == [1, 2, 3]
+    assert [i.speed_target for i in items] == [0.4, 0.5, 0.6]   # each checkpointed once
+
+    solves.clear()
+    monkeypatch.setattr(LibraryBuilder, "solve", planted({0.4, 0.5, 0.6}))
+    res, _ = _sweep(over + ["library.seed_fallback=1"])
+    assert solves == [(0.5, None), (0.4, None)] and not res.gaits
+    assert [(f.speed_target, f.reason) for f in res.failures] == [
+        (0.5, "planted failure"), (0.4, "planted failure"),
+        (0.6, "no seed gait at this slope (tried 0.5, 0.4 m/s)")]
+    solves.clear()
+    res, _ = _sweep(over + ["library.seed_fallback=0"])
+    assert solves == [(0.5, None)]
+    assert [f.status for f in res.failures] == ["SUCCEEDED", "NOT_ATTEMPTED", "NOT_ATTEMPTED"]

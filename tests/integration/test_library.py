@@ -543,6 +543,26 @@ def test_a_new_slope_seed_starts_from_the_nearest_slope_predicted_across_slopes(
         assert b.accepted and abs(a.objective - b.objective) <= 1e-8 * abs(a.objective)
 
 
+_SOLVE = LibraryBuilder.solve   # the real one, for _plant's wrappers
+
+
+def _plant(monkeypatch, solves, fails):
+    """Wrap ``LibraryBuilder.solve``: every solve is recorded in ``solves`` as (speed, the warm
+    start's speed or None for a cold solve, iterations), and its gait is marked failed ("planted
+    failure") when ``fails(speed, warm start's speed or None)``. A second call replaces the
+    first one's wrapper."""
+
+    def solve(self, speed, slope, warm=None, retry=False):
+        g = _SOLVE(self, speed, slope, warm, retry)
+        w = None if warm is None else round(warm.speed_target, 9)
+        solves.append((speed, w, g.solve_stats["iterations"]))
+        if fails(speed, w):
+            g.accepted, g.reason = False, "planted failure"
+        return g
+
+    monkeypatch.setattr(LibraryBuilder, "solve", solve)
+
+
 def test_a_failed_step_retries_through_an_intermediate_speed_and_counts_the_work(monkeypatch):
     """When the 0.5 -> 0.6 m/s step fails (planted: every solve at 0.6 m/s started from the 0.5
     m/s gait is marked failed), the sweep restarts from the neighbour's primal point, then solves
@@ -550,20 +570,8 @@ def test_a_failed_step_retries_through_an_intermediate_speed_and_counts_the_work
     stored, and its statistics count all four solves. With every start at 0.6 m/s failing the
     speed is given up after ``max_retries`` levels and recorded as a failure, not a gait."""
     over = ["library.speeds_mps=[0.5,0.6]", "library.seed_speed_mps=0.5"]
-    real = LibraryBuilder.solve
     solves = []
-
-    def planted(always):
-        def solve(self, speed, slope, warm=None, retry=False):
-            g = real(self, speed, slope, warm, retry)
-            solves.append((speed, None if warm is None else warm.speed_target,
-                           g.solve_stats["iterations"]))
-            if speed == 0.6 and (always or warm.speed_target == 0.5):
-                g.accepted, g.reason = False, "planted failure"
-            return g
-        return solve
-
-    monkeypatch.setattr(LibraryBuilder, "solve", planted(False))
+    _plant(monkeypatch, solves, lambda v, w: v == 0.6 and w == 0.5)
     events = []
     res, _ = _sweep(over, events.append)
     assert [(v, w) for v, w, _ in solves] == [(0.5, None), (0.6, 0.5), (0.6, 0.5), (0.55, 0.5),
@@ -579,7 +587,7 @@ def test_a_failed_step_retries_through_an_intermediate_speed_and_counts_the_work
     assert res.gaits[0].solve_stats["attempts"] == 1
 
     solves.clear()
-    monkeypatch.setattr(LibraryBuilder, "solve", planted(True))
+    _plant(monkeypatch, solves, lambda v, w: v == 0.6)
     res, _ = _sweep(over + ["library.max_retries=1"])
     assert [g.speed_target for g in res.gaits] == [0.5]
     assert [(f.speed_target, f.reason) for f in res.failures] == [(0.6, "planted failure")]
@@ -599,24 +607,13 @@ def test_a_failed_seed_falls_back_to_the_nearest_speeds(monkeypatch):
     failing, ``seed_fallback`` other speeds are tried and the rest are not attempted; with
     ``seed_fallback: 0`` only the seed speed is."""
     over = ["library.speeds_mps=[0.4,0.5,0.6]", "library.seed_speed_mps=0.5"]
-    real = LibraryBuilder.solve
     solves = []
-
-    def planted(cold_fails):
-        def solve(self, speed, slope, warm=None, retry=False):
-            g = real(self, speed, slope, warm, retry)
-            solves.append((speed, None if warm is None else round(warm.speed_target, 3)))
-            if warm is None and speed in cold_fails:
-                g.accepted, g.reason = False, "planted failure"
-            return g
-        return solve
-
-    monkeypatch.setattr(LibraryBuilder, "solve", planted({0.5}))
+    _plant(monkeypatch, solves, lambda v, w: w is None and v == 0.5)
     events, items = [], []
     cfg = load_run_config(RUN, over)
     b = LibraryBuilder(load_model(cfg.model_path(RUN)), cfg, events.append)
     res = b.run(on_gait=items.append)
-    assert solves == [(0.5, None), (0.4, None), (0.5, 0.4), (0.6, 0.5)]
+    assert [(v, w) for v, w, _ in solves] == [(0.5, None), (0.4, None), (0.5, 0.4), (0.6, 0.5)]
     assert [g.speed_target for g in res.gaits] == [0.4, 0.5, 0.6] and not res.failures
     retry = [e.message for e in events if e.kind == "retry"]
     assert retry == ["seed at 0.5 m/s: planted failure; solving 0.4 m/s as the seed"]
@@ -627,13 +624,13 @@ def test_a_failed_seed_falls_back_to_the_nearest_speeds(monkeypatch):
     assert [i.speed_target for i in items] == [0.4, 0.5, 0.6]   # each checkpointed once
 
     solves.clear()
-    monkeypatch.setattr(LibraryBuilder, "solve", planted({0.4, 0.5, 0.6}))
+    _plant(monkeypatch, solves, lambda v, w: w is None)
     res, _ = _sweep(over + ["library.seed_fallback=1"])
-    assert solves == [(0.5, None), (0.4, None)] and not res.gaits
+    assert [(v, w) for v, w, _ in solves] == [(0.5, None), (0.4, None)] and not res.gaits
     assert [(f.speed_target, f.reason) for f in res.failures] == [
         (0.5, "planted failure"), (0.4, "planted failure"),
         (0.6, "no seed gait at this slope (tried 0.5, 0.4 m/s)")]
     solves.clear()
     res, _ = _sweep(over + ["library.seed_fallback=0"])
-    assert solves == [(0.5, None)]
+    assert [(v, w) for v, w, _ in solves] == [(0.5, None)]
     assert [f.status for f in res.failures] == ["SUCCEEDED", "NOT_ATTEMPTED", "NOT_ATTEMPTED"]

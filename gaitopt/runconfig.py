@@ -209,7 +209,9 @@ class Library(_Strict):
     max_retries: int = Field(3, ge=0, le=10, description="intermediate speeds tried before a "
                              "speed is given up")
     seed_fallback: int = Field(
-        2, ge=0, le=50, description="when the seed speed's gait fails (its solve or its check), "
+        2, ge=0, le=50, description="when the seed speed's gait fails (its solve or its check; "
+        "on a further slope, where it starts from the neighbouring slope's seed, after a second "
+        "try from the initial guess), "
         "this many other speeds of the list, nearest to the seed speed first, are solved in "
         "turn from the initial guess until one is accepted; it seeds the slope's chains, which "
         "then reach the failed speeds from their neighbours. 0: a failed seed leaves the slope "

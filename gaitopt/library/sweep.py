@@ -254,33 +254,37 @@ class LibraryBuilder:
         return Gait(**{**start.__dict__, "x": x, "lam_x": None, "lam_g": None})
 
     def _seed(self, seed_v, slope, speeds, have, seeds, solved_seeds):
-        """The seed gait of one slope: solved at ``seed_v`` (from the nearest slope's seed, a
-        ``library.seed_from`` gait or the initial guess); if it fails, the
-        ``library.seed_fallback`` speeds nearest to it are solved in turn from the initial guess
-        (or their nearest ``seed_from`` gait) until one is accepted, each failure reported as a
-        retry (the chains then reach the failed speeds from their neighbours). A resumed run's
-        gait at one of those speeds (``have``) is taken as it is. Returns (the seed, or the
-        last failed attempt; the failures of all attempts when none was accepted, else [];
-        the work of the failed attempts, (attempts, iterations, s) each)."""
+        """The seed gait of one slope: solved at ``seed_v`` from the nearest slope's seed (a
+        further slope), a ``library.seed_from`` gait or the initial guess; if that fails and it
+        started from another slope's seed, ``seed_v`` from the initial guess; then the
+        ``library.seed_fallback`` speeds nearest to ``seed_v`` in turn, from the initial guess
+        (or their nearest ``seed_from`` gait), until one is accepted. Each failure is reported
+        as a retry (the chains then reach the failed speeds from their neighbours). A resumed
+        run's gait at one of those speeds (``have``) is taken as it is. Returns (the seed, or
+        the last failed attempt; one failure per speed tried when none was accepted — the last
+        attempt's, with the iterations of all at that speed — else []; the work of the failed
+        attempts, (attempts, iterations, s) each)."""
         lib = self.cfg.library
         # nearest first; equal distances (to 1e-9 m/s) in the list's order, the slower first
         others = sorted((v for v in speeds if v != seed_v),
                         key=lambda v: round(abs(v - seed_v), 9))
-        candidates = [seed_v] + others[:lib.seed_fallback]
-        for v in candidates:   # a resumed run continues from the seed it had
+        speeds_tried = [seed_v] + others[:lib.seed_fallback]
+        for v in speeds_tried:   # a resumed run continues from the seed it had
             if (round(v, 12), round(slope, 12)) in have:
                 return have[(round(v, 12), round(slope, 12))], [], []
-        tried: list[Failure] = []
+        across = not seeds and bool(solved_seeds)   # a further slope: from its neighbour first
+        attempts = ([(seed_v, True)] if across else []) + [(v, False) for v in speeds_tried]
+        failed: dict[float, Failure] = {}
         spent: list[tuple[int, int, float]] = []
         seed = None
-        for v in candidates:
+        for i, (v, from_slope) in enumerate(attempts):
             start, guess = None, None
             if seeds:
                 start = min(seeds, key=lambda g: (abs(g.slope - slope),
                                                   abs(g.speed_target - v)))
                 if lib.seed_stages > 1:
                     start = self._staged(v, slope, start, lib.seed_stages)
-            elif v == seed_v:
+            elif from_slope:
                 # from the nearest slope's seed, predicted through the one beyond it
                 start, before = _seed_start(solved_seeds, slope)
                 if before is not None and lib.predictor == "secant":
@@ -289,13 +293,17 @@ class LibraryBuilder:
             seed = self._step(v, slope, start, 0, guess)
             if seed.accepted:
                 return seed, [], spent
-            tried.append(_failure(seed))
+            f = _failure(seed)
+            if v in failed:
+                f.iterations += failed[v].iterations
+            failed[v] = f
             spent.append(solve_totals(seed.solve_stats))
-            if len(tried) < len(candidates):
-                nxt = candidates[len(tried)]
+            if i + 1 < len(attempts):
+                what = ("it from the initial guess" if v == attempts[i + 1][0]
+                        else f"{attempts[i + 1][0]:g} m/s as the seed")
                 self._report("retry", seed, f"seed at {v:g} m/s: {seed.reason}; solving "
-                             f"{nxt:g} m/s as the seed")
-        return seed, tried, spent
+                             f"{what}")
+        return seed, list(failed.values()), spent
 
     def chain(self, speeds: list[float], slope: float, start: Gait,
               callback: Callable | None = None,

@@ -634,3 +634,15 @@ def test_a_failed_seed_falls_back_to_the_nearest_speeds(monkeypatch):
     res, _ = _sweep(over + ["library.seed_fallback=0"])
     assert [(v, w) for v, w, _ in solves] == [(0.5, None)]
     assert [f.status for f in res.failures] == ["SUCCEEDED", "NOT_ATTEMPTED", "NOT_ATTEMPTED"]
+
+    # a further slope's seed, started from the first slope's, fails (and its restart from that
+    # primal point): the seed speed is solved there from the initial guess
+    solves.clear()
+    events = []
+    _plant(monkeypatch, solves, lambda v, w: w is not None)
+    res, _ = _sweep(["library.speeds_mps=[0.5]", "library.slopes_rad=[0.0,0.03]",
+                     "library.max_retries=0"], events.append)
+    assert [(v, w) for v, w, _ in solves] == [(0.5, None), (0.5, 0.5), (0.5, 0.5), (0.5, None)]
+    assert [g.slope for g in res.gaits] == [0.0, 0.03] and not res.failures
+    assert [e.message for e in events if e.kind == "retry"][-1] == \
+        "seed at 0.5 m/s: planted failure; solving it from the initial guess"

@@ -211,11 +211,10 @@ class Library(_Strict):
     seed_fallback: int = Field(
         2, ge=0, le=50, description="when the seed speed's gait fails (its solve or its check; "
         "on a further slope, where it starts from the neighbouring slope's seed, after a second "
-        "try from the initial guess), "
-        "this many other speeds of the list, nearest to the seed speed first, are solved in "
-        "turn from the initial guess until one is accepted; it seeds the slope's chains, which "
-        "then reach the failed speeds from their neighbours. 0: a failed seed leaves the slope "
-        "unsolved")
+        "try from the initial guess), this many other speeds of the list, nearest to the seed "
+        "speed first, are solved in turn from the initial guess until one is accepted; it seeds "
+        "the slope's chains, which then reach the failed speeds from their neighbours. 0: a "
+        "failed seed leaves the slope unsolved")
     seed_from: str | None = Field(
         None, description="a gait library file (path relative to the run file) of the same "
         "model and layout: the seed gait starts from the primal solution of its gait nearest the "

@@ -359,8 +359,9 @@ class LibraryBuilder:
                     callback(f)
                 result.failures.extend(tried)
                 names = ", ".join(f"{f.speed_target:g}" for f in tried)
+                tried_speeds = {f.speed_target for f in tried}
                 for v in speeds:
-                    if v not in {f.speed_target for f in tried}:
+                    if v not in tried_speeds:
                         result.failures.append(Failure(
                             v, slope, "NOT_ATTEMPTED", "",
                             f"no seed gait at this slope (tried {names} m/s)"))

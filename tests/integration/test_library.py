@@ -609,10 +609,8 @@ def test_a_failed_seed_falls_back_to_the_nearest_speeds(monkeypatch):
     over = ["library.speeds_mps=[0.4,0.5,0.6]", "library.seed_speed_mps=0.5"]
     solves = []
     _plant(monkeypatch, solves, lambda v, w: w is None and v == 0.5)
-    events, items = [], []
-    cfg = load_run_config(RUN, over)
-    b = LibraryBuilder(load_model(cfg.model_path(RUN)), cfg, events.append)
-    res = b.run(on_gait=items.append)
+    events = []
+    res, items = _sweep(over, events.append)
     assert [(v, w) for v, w, _ in solves] == [(0.5, None), (0.4, None), (0.5, 0.4), (0.6, 0.5)]
     assert [g.speed_target for g in res.gaits] == [0.4, 0.5, 0.6] and not res.failures
     retry = [e.message for e in events if e.kind == "retry"]

@@ -244,7 +244,8 @@ def cmd_library_show(args) -> int:
               f"{ver.get('jacobian', '')} Jacobian, {int(ver.get('steps', 0))} steps walked "
               "first):")
         keys = sorted((k for k in ver if k.isdigit()), key=int)
-        print(_certificate_table([(float(ver[k]["speed_mps"]), bool(ver[k]["interpolated"]),
+        print(_certificate_table([(float(ver[k]["speed_mps"]), float(ver[k]["slope_rad"]),
+                                   bool(ver[k]["interpolated"]),
                                    float(ver[k]["fixed_point_residual"]),
                                    float(ver[k]["spectral_radius"]), bool(ver[k]["stable"]),
                                    str(ver[k]["reason"])) for k in keys]))
@@ -298,44 +299,57 @@ def cmd_library_export(args) -> int:
 
 
 def cmd_verify(args) -> int:
-    speeds = None
+    speeds = slopes = None
     if args.speeds:
         speeds = [_float("--speeds", f"[{i}]", v) for i, v in enumerate(args.speeds.split(","))]
+    if args.slopes:
+        slopes = [_float("--slopes", f"[{i}]", v) for i, v in enumerate(args.slopes.split(","))]
     if args.steps < 1:
         raise ConfigError.single("--steps", "", "must be at least 1", value=args.steps,
                                  allowed="an integer >= 1")
-    return _verify(args.file, speeds, args.steps, args.eps, args.jacobian)
+    return _verify(args.file, speeds, args.steps, args.eps, args.jacobian, slopes)
 
 
 def _certificate_table(rows) -> str:
-    """rows of (speed m/s, interpolated, fixed-point residual, spectral radius, stable, reason)."""
-    out = [f"{'speed m/s':>9} {'interp':>6} {'fixed-pt res':>12} {'rho':>8}  stable"]
-    for v, interp, res, rho, stable, reason in rows:
-        out.append(f"{v:9.3f} {('yes' if interp else 'no'):>6} {res:12.2e} {rho:8.4f}  "
-                   f"{'yes' if stable else 'NO ' + reason}")
+    """rows of (speed m/s, slope rad, interpolated, fixed-point residual, spectral radius,
+    stable, reason)."""
+    out = [f"{'speed m/s':>9} {'slope':>7} {'interp':>6} {'fixed-pt res':>12} {'rho':>8}  stable"]
+    for v, slope, interp, res, rho, stable, reason in rows:
+        out.append(f"{v:9.3f} {slope:+7.3f} {('yes' if interp else 'no'):>6} {res:12.2e} "
+                   f"{rho:8.4f}  {'yes' if stable else 'NO ' + reason}")
     return "\n".join(out)
 
 
-def _verify(path, speeds, steps, eps, jacobian="variational") -> int:
-    """Certify a library file (table on stdout, eigenvalue plot next to it)."""
+def _verify(path, speeds, steps, eps, jacobian="variational", slopes=None) -> int:
+    """Certify a library file (table on stdout, eigenvalue plot next to it); ``speeds`` (m/s)
+    and ``slopes`` (rad) to interpolate at, as :func:`gaitopt.verify.report.verify_library`."""
     from gaitopt.verify.controller import Gains
     from gaitopt.verify.report import plot_eigenvalues, verify_library
 
+    from gaitopt.library.interpolate import SlopeLibrary
     from gaitopt.library.io import read_library
 
-    eps = _gain(eps, read_library(path))
+    lib = read_library(path)
+    eps = _gain(eps, lib)
+    if slopes:
+        lo, hi = SlopeLibrary(lib.gaits).slope_range
+        bad = [s for s in slopes if not lo - 1e-12 <= s <= hi + 1e-12]
+        if bad:
+            raise ConfigError.single("command line", "--slopes", "outside the library's slopes",
+                                     value=bad, allowed=f"{lo:g} to {hi:g} rad")
     print(f"closed loop with eps = {eps:g} 1/s", file=sys.stderr)
     t0 = time.perf_counter()
 
     def progress(i, n, c):
-        print(f"[{i}/{n}] v={c.speed:.3f} m/s{' (interpolated)' if c.interpolated else ''}: "
+        print(f"[{i}/{n}] v={c.speed:.3f} m/s slope={c.slope:+.3f}"
+              f"{' (interpolated)' if c.interpolated else ''}: "
               + (f"rho={c.spectral_radius:.4f} {'stable' if c.stable else 'UNSTABLE'}"
                  if not c.reason else f"FAILED ({c.reason})")
               + f"  {time.perf_counter() - t0:6.2f} s", file=sys.stderr, flush=True)
 
-    certs = verify_library(path, speeds=speeds, steps=steps, gains=Gains(eps=eps),
-                           progress=progress, jacobian=jacobian)
-    print(_certificate_table([(c.speed, c.interpolated, c.fixed_point_residual,
+    certs = verify_library(path, speeds=speeds, slopes=slopes, steps=steps,
+                           gains=Gains(eps=eps), progress=progress, jacobian=jacobian)
+    print(_certificate_table([(c.speed, c.slope, c.interpolated, c.fixed_point_residual,
                                c.spectral_radius, c.stable, c.reason) for c in certs]))
     png = plot_eigenvalues(certs, Path(path).with_name(Path(path).stem + "_eigenvalues.png"))
     print(f"wrote the certificate into {path} and {png} ({time.perf_counter() - t0:.2f} s)")
@@ -346,7 +360,7 @@ def cmd_simulate(args) -> int:
     import json
 
     from gaitopt.config import parse_yaml
-    from gaitopt.library.interpolate import GaitLibrary
+    from gaitopt.library.interpolate import SlopeLibrary
     from gaitopt.library.io import read_library
     from gaitopt.model import build_model, parse_model_spec
     from gaitopt.verify.controller import Gains
@@ -359,19 +373,28 @@ def cmd_simulate(args) -> int:
                                  allowed="an integer >= 1")
     lib = read_library(args.file)
     args.eps = _gain(args.eps, lib)
-    model = build_model(parse_model_spec(parse_yaml(lib.model_yaml, args.file), args.file))
-    slopes = sorted({round(g.slope, 12) for g in lib.gaits if g.accepted})
-    slope = slopes[0] if args.slope is None else args.slope
-    glib = GaitLibrary(lib.gaits, slope=slope)
-    gait = glib.at(args.speed)
+    table = SlopeLibrary(lib.gaits)
+    slope = float(table.slopes[0]) if args.slope is None else args.slope
+    lo, hi = table.slope_range
+    if not lo - 1e-12 <= slope <= hi + 1e-12:
+        raise ConfigError.single("--slope", "", "outside the library's slopes", value=slope,
+                                 allowed=f"{lo:g} to {hi:g} rad")
+    gait = table.at(args.speed, slope)
+    data = parse_yaml(lib.model_yaml, args.file)
     mu = json.loads(lib.config_json).get("gait", {}).get("friction_coefficient", 0.7)
     limits = Limits(friction_coefficient=float(mu))
     x_start = gait.x_plus
     if args.ground_slope is not None:
         from gaitopt.verify.trajectory import on_ramp
 
-        model, gait, x_start = on_ramp(parse_yaml(lib.model_yaml, args.file), gait,
-                                       args.ground_slope, args.file)
+        model, gait, x_start = on_ramp(data, gait, args.ground_slope, args.file)
+    else:
+        # the gait walks on the ground it was designed for (a slope library's own slope)
+        from gaitopt.verify.trajectory import ramp_model
+
+        model = build_model(parse_model_spec(data, args.file))
+        if abs(model.slope - gait.slope) > 1e-12:
+            model = ramp_model(data, gait.slope, args.file)
     if args.decentralized and (model.n_h == 0 or
                                not set(model.human_joints).isdisjoint(model.robot_joints)):
         raise ConfigError.single("--decentralized", "", "needs human inputs on the human's own "
@@ -420,21 +443,27 @@ def cmd_regulate(args) -> int:
                                          write_regulation)
     from gaitopt.verify.simulate import Limits
 
+    from gaitopt.verify.trajectory import ramp_model
+
     profile = parse_profile(args.profile)
     lib = read_library(args.file)
-    if args.ground_slope is None:
-        model = build_model(parse_model_spec(parse_yaml(lib.model_yaml, args.file), args.file))
-    else:
-        from gaitopt.verify.trajectory import ramp_model
-
-        model = ramp_model(parse_yaml(lib.model_yaml, args.file), args.ground_slope, args.file)
+    slopes = sorted({round(g.slope, 12) for g in lib.gaits if g.accepted})
+    slope = slopes[0] if slopes and args.slope is None else args.slope
+    if slopes and not any(abs(slope - s) < 1e-9 for s in slopes):
+        raise ConfigError.single("--slope", "", "not a slope of the library's gaits",
+                                 value=slope, allowed=", ".join(f"{s:g}" for s in slopes))
+    data = parse_yaml(lib.model_yaml, args.file)
+    model = build_model(parse_model_spec(data, args.file))
+    ground = args.ground_slope if args.ground_slope is not None else slope
+    if slopes and abs(model.slope - ground) > 1e-12:
+        model = ramp_model(data, ground, args.file)
     if "torso_pitch" not in model.human_joints:
         raise ConfigError.single(str(args.file), "model", "speed regulation needs a human "
                                  "torso joint 'torso_pitch'", value=model.name,
                                  allowed="a human-exoskeleton library (e.g. exo_flatfoot)")
     mu = json.loads(lib.config_json).get("gait", {}).get("friction_coefficient", 0.7)
     args.eps = _gain(args.eps, lib)
-    glib = GaitLibrary(lib.gaits)
+    glib = GaitLibrary(lib.gaits, slope=slope)
     lo, hi = glib.range
     for v, _ in profile:
         if not lo <= v <= hi:
@@ -501,7 +530,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     ver = sub.add_parser("verify", help="closed-loop Poincaré certificate of a library's gaits")
     ver.add_argument("file", type=Path)
-    ver.add_argument("--speeds", help="also verify these interpolated speeds (comma-separated)")
+    ver.add_argument("--speeds", help="also verify the gaits interpolated at these speeds "
+                     "(m/s, comma-separated) on every slope of the library")
+    ver.add_argument("--slopes", help="also verify the gaits interpolated at these ground slopes "
+                     "(rad, comma-separated, between the library's slopes; a negative first "
+                     "one as --slopes=-0.02,...), at --speeds or at the library's speeds")
     ver.add_argument("--steps", type=int, default=3, help="steps simulated before the analysis")
     ver.add_argument("--eps", type=float, default=None,
                      help=_EPS_HELP)
@@ -515,7 +548,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("file", type=Path, help="gait library (HDF5)")
     sim.add_argument("--speed", type=float, required=True, help="m/s; between library speeds "
                      "the gait is interpolated (eqs. 15-16)")
-    sim.add_argument("--slope", type=float, help="rad (default: the library's first slope)")
+    sim.add_argument("--slope", type=float, help="rad (default: the library's first slope); "
+                     "between library slopes the gait is interpolated in slope too")
     sim.add_argument("--steps", type=int, default=10)
     sim.add_argument("--ground-slope", type=float, help=_RAMP_HELP)
     sim.add_argument("--perturb", help="initial-state increments, e.g. "
@@ -541,6 +575,8 @@ def build_parser() -> argparse.ArgumentParser:
     reg.add_argument("--decentralized", action="store_true", help="the decentralised "
                      "controller of Sec. V instead of the centralised one")
     reg.add_argument("--reanchor", action="store_true", help=_REANCHOR_HELP)
+    reg.add_argument("--slope", type=float, help="rad: the library slope whose gaits are "
+                     "used (default: the library's first)")
     reg.add_argument("--ground-slope", type=float, help=_RAMP_HELP)
     reg.add_argument("--human", choices=("pd", "io"), default="pd", help=_HUMAN_HELP)
     reg.add_argument("--exo-sees", help=_EXO_SEES_HELP)

@@ -1,6 +1,8 @@
-"""``verify_library``: closed-loop certificate of every library gait and of interpolated speeds.
+"""``verify_library``: closed-loop certificate of every library gait and of interpolated speeds
+and slopes.
 
-For each gait the hybrid closed loop is simulated under the centralised HZD controller, the fixed
+For each gait the hybrid closed loop is simulated, on a model of the ground the gait was designed
+for, under the centralised HZD controller, the fixed
 point of the Poincaré map on the pre-impact guard is found and the eigenvalues of its linearisation
 are computed (:mod:`gaitopt.verify.poincare`). The results are written into the library file under
 ``verification/`` (atomically, everything else kept) and drawn against the unit circle.
@@ -15,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitopt.config import parse_yaml
-from gaitopt.library.interpolate import GaitLibrary
+from gaitopt.library.interpolate import SlopeLibrary
 from gaitopt.library.io import read_library, write_library
 from gaitopt.model import build_model, parse_model_spec
 from gaitopt.verify.controller import Gains
@@ -55,25 +57,50 @@ def verify_gait(model, gait, gains: Gains, steps: int, limits: Limits = Limits()
                        res.spectral_radius, res.eigenvalues, res.stable, run.completed_steps)
 
 
-def verify_library(path, *, speeds: list[float] | None = None, steps: int = 3,
+def verify_library(path, *, speeds: list[float] | None = None,
+                   slopes: list[float] | None = None, steps: int = 3,
                    gains: Gains = Gains(), progress=None,
                    jacobian: str = "variational") -> list[Certificate]:
-    """Certify every gait of the library file and the interpolated ``speeds``; write the results
-    into the file's ``verification`` group."""
+    """Certify every gait of the library file, the gaits interpolated at ``speeds`` (m/s) on
+    each of its slopes and, with ``slopes`` (rad, inside the library's), the gaits interpolated
+    in slope (:class:`~gaitopt.library.interpolate.SlopeLibrary`) at ``speeds`` — by default at
+    the library speeds of the lower neighbouring slope that both neighbours cover; write the
+    results into the file's ``verification`` group. Each gait walks on a model of its own
+    ground slope (the file's model YAML with ``ground_slope`` set to the gait's)."""
+    from gaitopt.verify.trajectory import ramp_model
+
     path = Path(path)
     lib = read_library(path)
-    model = build_model(parse_model_spec(parse_yaml(lib.model_yaml, path), path))
+    data = parse_yaml(lib.model_yaml, path)
+    base = build_model(parse_model_spec(data, path))
+    models = {round(base.slope, 12): base}
+
+    def model_on(slope: float):
+        key = round(float(slope), 12)
+        if key not in models:
+            models[key] = ramp_model(data, key, path)
+        return models[key]
+
     # admissibility as the gaits were designed: the run's friction coefficient
     mu = json.loads(lib.config_json).get("gait", {}).get("friction_coefficient", 0.7)
     limits = Limits(friction_coefficient=float(mu))
     items = list(lib.gaits)
-    if speeds:
-        for slope in sorted({round(g.slope, 12) for g in lib.gaits}):
-            glib = GaitLibrary(lib.gaits, slope=slope)
-            items += [glib.at(v) for v in speeds]
+    if speeds or slopes:
+        table = SlopeLibrary(lib.gaits)
+        for slope in table.slopes:
+            items += [table.at(v, float(slope)) for v in speeds or []]
+        for slope in slopes or []:
+            j, k = table.neighbours(slope)
+            if j == k:       # a library slope: its gaits (and ``speeds``) are in the list
+                continue
+            at = speeds
+            if not at:
+                lo, hi = table.speed_range(slope)
+                at = [float(v) for v in table.libraries[j].speeds if lo <= v <= hi]
+            items += [table.at(v, slope) for v in at]
     certs = []
     for i, g in enumerate(items):
-        c = verify_gait(model, g, gains, steps, limits, jacobian)
+        c = verify_gait(model_on(g.slope), g, gains, steps, limits, jacobian)
         certs.append(c)
         if progress:
             progress(i + 1, len(items), c)
@@ -91,7 +118,7 @@ def verify_library(path, *, speeds: list[float] | None = None, steps: int = 3,
                        "eigenvalues_real": np.real(c.eigenvalues),
                        "eigenvalues_imag": np.imag(c.eigenvalues)}
     lib.verification = ver
-    write_library(path, lib, base_type=model.spec.base.type)
+    write_library(path, lib, base_type=base.spec.base.type)
     return certs
 
 
@@ -105,11 +132,34 @@ def plot_eigenvalues(certs: list[Certificate], path) -> Path:
     ax.plot(np.cos(th), np.sin(th), "k-", lw=1)
     speeds = np.array([c.speed for c in certs]) if certs else np.zeros(1)
     lo, hi = speeds.min(), max(speeds.max(), speeds.min() + 1e-9)
-    for c in certs:
-        col = cm.viridis(0.05 + 0.85 * (c.speed - lo) / (hi - lo))
-        ax.plot(np.real(c.eigenvalues), np.imag(c.eigenvalues), "x" if c.interpolated else "o",
-                color=col, ms=6, label=f"{c.speed:.3f} m/s" + (" (interp.)" if c.interpolated
-                                                               else ""))
+    slopes = sorted({round(c.slope, 12) for c in certs})
+    if len(slopes) <= 1:
+        # one slope: colour and legend entry per gait, crosses for interpolated speeds
+        for c in certs:
+            col = cm.viridis(0.05 + 0.85 * (c.speed - lo) / (hi - lo))
+            ax.plot(np.real(c.eigenvalues), np.imag(c.eigenvalues),
+                    "x" if c.interpolated else "o", color=col, ms=6,
+                    label=f"{c.speed:.3f} m/s" + (" (interp.)" if c.interpolated else ""))
+    else:
+        # a speed x slope library: colour is the speed (colour bar), the marker the slope,
+        # open markers the interpolated gaits
+        markers = "osD^vP*hX<>"
+        for i, slope in enumerate(slopes):
+            group = [c for c in certs if abs(c.slope - slope) < 1e-12]
+            first = True
+            for c in group:
+                if not c.eigenvalues.size:
+                    continue
+                col = cm.viridis(0.05 + 0.85 * (c.speed - lo) / (hi - lo))
+                interp = all(g.interpolated for g in group)
+                ax.plot(np.real(c.eigenvalues), np.imag(c.eigenvalues), markers[i % len(markers)],
+                        color=col, ms=6, mfc="none" if c.interpolated else col,
+                        label=(f"slope {slope:+.3f} rad" + (" (interp.)" if interp else ""))
+                        if first else None)
+                first = False
+        sm = cm.ScalarMappable(cmap=cm.viridis, norm=None)
+        sm.set_clim(lo - 0.05 / 0.85 * (hi - lo), hi + 0.10 / 0.85 * (hi - lo))
+        fig.colorbar(sm, ax=ax, shrink=0.7, label="speed (m/s)")
     ax.set_aspect("equal")
     ax.set_xlim(-1.2, 1.2)
     ax.set_ylim(-1.2, 1.2)

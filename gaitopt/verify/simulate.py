@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from gaitopt.errors import GaitoptError
 from gaitopt.numeric import call, to_numpy
 from gaitopt.verify.controller import (DomainController, Gains, bezier_fit, human_bezier,
                                        orbit_fit)
@@ -107,6 +108,14 @@ class HybridSimulator:
                  decentralized: bool = False, human_controller: str = "pd",
                  exo_sees: tuple[str, ...] | None = None,
                  reanchor: bool = False, rtol: float = 1e-10, atol: float = 1e-11):
+        if abs(float(model.slope) - float(gait.slope)) > 1e-9:
+            # the guards, contact forces and ground checks are the model's; the gait's impact
+            # point lies on its own ground: a mismatch walks the gait into the wrong ground
+            raise GaitoptError(
+                f"the gait at {gait.speed_target} m/s was designed on a ground of "
+                f"{gait.slope:g} rad, the model {model.name!r} stands on {model.slope:g} rad: "
+                "simulate it on a model of the gait's slope (gaitopt.verify.trajectory."
+                "ramp_model(model_yaml, gait.slope)), or turn it for another ground (on_ramp)")
         self.model = model
         self.gait = gait
         self.gains = gains

@@ -184,7 +184,8 @@ def test_verify_cli_writes_the_certificate_and_keeps_the_gaits(tmp_path, capsys)
     assert "closed-loop certificate (eps = " in shown
     rows = [ln.split() for ln in shown.splitlines()[-3:]]
     assert [r[0] for r in rows] == ["0.450", "0.500", "0.475"]
-    assert [r[1] for r in rows] == ["no", "no", "yes"] and all(r[-1] == "yes" for r in rows)
+    assert [r[1] for r in rows] == ["+0.000"] * 3                 # the slope, rad
+    assert [r[2] for r in rows] == ["no", "no", "yes"] and all(r[-1] == "yes" for r in rows)
 
 
 def test_generate_verify_and_simulate_cli(tmp_path, capsys):

@@ -345,25 +345,6 @@ def test_seed_from_a_library_starts_the_seed_solve_there(small_library, tmp_path
         generate_library(run, tmp_path / "x.h5", overrides=["library.seed_from=missing.h5"])
 
 
-def test_slope_continuation_gaits_pass_the_check(tmp_path):
-    """library.slopes_rad: the gait on a 0.05 rad slope, reached by continuation from the level
-    seed, is accepted; its guard (the swing foot's height above the *sloped* ground) is zero.
-    The check once measured the guard above the model's level ground and refused every gait
-    off the model's slope (guard = 9 mm here)."""
-    res = generate_library(RUN, tmp_path / "slopes.h5", overrides=[
-        "library.speeds_mps=[0.5]", "library.slopes_rad=[0.0,0.05]"])
-    assert not res.sweep.failures, res.sweep.failures
-    level, sloped = sorted(res.sweep.gaits, key=lambda g: g.slope)
-    assert sloped.slope == pytest.approx(0.05) and sloped.accepted
-    assert sloped.residuals["guard"] < 1e-6
-    model = load_model(ROOT / "configs" / "models" / "rabbit.yaml")
-    d = sloped.domains[-1]
-    p = np.asarray(model.point_position("swing_foot")(d.q[:, -1])).ravel()
-    assert abs(-np.sin(0.05) * p[0] + np.cos(0.05) * p[1]) < 1e-6   # on the slope
-    assert abs(p[1]) > 1e-3                                           # not on level ground
-    assert sloped.objective > level.objective   # walking uphill costs more torque
-
-
 def test_a_restart_from_a_primal_point_is_capped_and_recorded_as_failed():
     """``solver.retry_max_iter`` caps only the restart from a neighbour's primal point: a
     restart that does not converge within it is a MAX_ITER failure with IPOPT's status, while

@@ -278,8 +278,17 @@ def cmd_library_plot(args) -> int:
     lib = read_library(args.file)
     model = build_model(parse_model_spec(parse_yaml(lib.model_yaml, args.file), args.file))
     speeds = _library_speeds(args.speeds, [g for g in lib.gaits if g.accepted], "accepted gait")
+    slopes = None
+    if args.slopes:
+        slopes = [_float("--slopes", f"[{i}]", v) for i, v in enumerate(args.slopes.split(","))]
+        have = sorted({round(g.slope, 12) for g in lib.gaits if g.accepted})
+        missing = [s for s in slopes if not any(abs(s - h) < 1e-9 for h in have)]
+        if missing:
+            raise ConfigError.single("command line", "--slopes", "no accepted gait on these "
+                                     "slopes", value=missing,
+                                     allowed=", ".join(f"{h:g}" for h in have) or "none")
     out = args.output or Path(args.file).with_suffix("")
-    paths = plot_library(model, lib, out, speeds=speeds)
+    paths = plot_library(model, lib, out, speeds=speeds, slopes=slopes)
     for p in paths:
         print(f"wrote {p}")
     return EXIT_OK
@@ -595,6 +604,8 @@ def build_parser() -> argparse.ArgumentParser:
     lp = lsub.add_parser("plot", help="Bézier outputs, joints, torques, stick figures")
     lp.add_argument("file", type=Path)
     lp.add_argument("--speeds", help="comma-separated speeds to draw (default: all)")
+    lp.add_argument("--slopes", help="comma-separated library slopes (rad) to draw (default: "
+                    "all; a negative first one as --slopes=-0.05,...)")
     lp.add_argument("-o", "--output", type=Path, help="file stem of the PNGs")
     lp.set_defaults(func=cmd_library_plot)
     le = lsub.add_parser("export-mat", help="MATLAB .mat file for FROST users")

@@ -14,11 +14,22 @@ from gaitopt.viz import style
 from gaitopt.viz.model_plot import draw_model
 
 
-def _select(lib, speeds):
+def _select(lib, speeds, slopes=None):
     gaits = [g for g in lib.gaits if g.accepted]
     if speeds:
         gaits = [g for g in gaits if any(abs(g.speed_target - v) < 1e-9 for v in speeds)]
+    if slopes:
+        gaits = [g for g in gaits if any(abs(g.slope - s) < 1e-9 for s in slopes)]
     return gaits
+
+
+_LINESTYLES = ("-", "--", ":", "-.")
+
+
+def _styles(gaits):
+    """Line style per gait: one per ground slope (solid for all when there is one slope)."""
+    slopes = sorted({round(g.slope, 12) for g in gaits})
+    return [_LINESTYLES[slopes.index(round(g.slope, 12)) % len(_LINESTYLES)] for g in gaits]
 
 
 def _colors(gaits):
@@ -27,19 +38,25 @@ def _colors(gaits):
     return [cm.viridis(0.05 + 0.85 * (v - lo) / (hi - lo)) for v in vs]
 
 
-def plot_library(model, lib, stem, *, speeds=None) -> list[Path]:
-    """Write ``<stem>_outputs.png``, ``_joints.png``, ``_torques.png``, ``_sticks.png``."""
+def plot_library(model, lib, stem, *, speeds=None, slopes=None) -> list[Path]:
+    """Write ``<stem>_outputs.png``, ``_joints.png``, ``_torques.png``, ``_sticks.png`` of the
+    accepted gaits (at ``speeds`` m/s and ``slopes`` rad only, if given): colour is the speed,
+    the line style the ground slope of a library over several slopes."""
     import matplotlib.pyplot as plt
 
     stem = Path(stem)
-    gaits = _select(lib, speeds)
+    gaits = _select(lib, speeds, slopes)
     if not gaits:
         from gaitopt.errors import GaitoptError
-        have = sorted({round(g.speed_target, 9) for g in lib.gaits if g.accepted})
-        raise GaitoptError("no accepted gait to plot" + (f" at speeds {speeds}" if speeds else "")
-                           + (f"; the library's accepted gaits are at {have} m/s" if have
-                              else "; the library has no accepted gait"))
+        have = sorted({(round(g.speed_target, 9), round(g.slope, 9))
+                       for g in lib.gaits if g.accepted})
+        raise GaitoptError(
+            "no accepted gait to plot" + (f" at speeds {speeds}" if speeds else "")
+            + (f" on slopes {slopes}" if slopes else "")
+            + (f"; the library's accepted gaits are at (m/s, rad) {have}" if have
+               else "; the library has no accepted gait"))
     colors = _colors(gaits)
+    styles = _styles(gaits)
     paths = []
     # -------------------------------------------------------------- Bézier outputs vs phase
     d0 = gaits[0].domains
@@ -56,10 +73,10 @@ def plot_library(model, lib, stem, *, speeds=None) -> list[Path]:
         for r, name in enumerate(d.outputs):
             ax = axes.flat[k]
             k += 1
-            for g, c in zip(gaits, colors):
+            for g, c, ls in zip(gaits, colors, styles):
                 dd = g.domains[j]
                 ax.plot(s_fine, np.degrees(bezier_samples(dd.alpha[r:r + 1], s_fine)[0]),
-                        color=c, lw=1.5)
+                        color=c, lw=1.5, ls=ls)
                 s_nodes = [float(call(outs.s, dd.q[:, i], dd.beta)) for i in range(dd.q.shape[1])]
                 h0 = [float(np.atleast_1d(call(outs.h0, dd.q[:, i]))[r])
                       for i in range(dd.q.shape[1])]
@@ -70,7 +87,7 @@ def plot_library(model, lib, stem, *, speeds=None) -> list[Path]:
             ax.grid(alpha=0.3)
     for ax in list(axes.flat)[k:]:
         ax.axis("off")
-    _legend(fig, gaits, colors)
+    _legend(fig, gaits, colors, styles)
     fig.suptitle(f"{model.name}: virtual constraints b(s, alpha) (lines) and h0(q) at the "
                  "nodes (dots)", fontsize=10)
     fig.tight_layout(rect=(0, 0, 0.9, 0.95))
@@ -87,14 +104,14 @@ def plot_library(model, lib, stem, *, speeds=None) -> list[Path]:
                                  squeeze=False)
         for i, name in enumerate(names):
             ax = axes.flat[i]
-            for g, c in zip(gaits, colors):
+            for g, c, ls in zip(gaits, colors, styles):
                 t0 = 0.0
                 for d in g.domains:
                     if what == "q":
                         y = np.degrees(d.q[model.coordinates.index(name)])
                     else:
                         y = d.u[model.robot_joints.index(name)]
-                    ax.plot((t0 + d.t) / g.step_duration, y, color=c, lw=1.3)
+                    ax.plot((t0 + d.t) / g.step_duration, y, color=c, lw=1.3, ls=ls)
                     t0 += d.duration
             ax.set_title(name, fontsize=9)
             ax.set_xlabel("fraction of step")
@@ -102,7 +119,7 @@ def plot_library(model, lib, stem, *, speeds=None) -> list[Path]:
             ax.grid(alpha=0.3)
         for ax in list(axes.flat)[len(names):]:
             ax.axis("off")
-        _legend(fig, gaits, colors)
+        _legend(fig, gaits, colors, styles)
         fig.suptitle(f"{model.name}: {label}", fontsize=10)
         fig.tight_layout(rect=(0, 0, 0.9, 0.95))
         paths.append(_save(fig, stem, "joints" if what == "q" else "torques"))
@@ -137,18 +154,35 @@ def plot_library(model, lib, stem, *, speeds=None) -> list[Path]:
     xs = np.array([-0.6, (0.55 * frames + 0.4) * np.cos(g.slope)])
     ax.plot(xs, np.tan(g.slope) * xs, color=style.GROUND, lw=2)
     ax.set_aspect("equal")
-    ax.set_title(f"{model.name}: one step at {g.speed_target:.2f} m/s (L = {g.step_length:.2f} m,"
-                 f" T = {g.step_duration:.2f} s), frames spread apart for clarity", fontsize=10)
+    on = f" on a {g.slope:+.3f} rad slope" if len(set(styles)) > 1 else ""
+    ax.set_title(f"{model.name}: one step at {g.speed_target:.2f} m/s{on} (L = "
+                 f"{g.step_length:.2f} m, T = {g.step_duration:.2f} s), frames spread apart "
+                 "for clarity", fontsize=10)
     ax.set_xlabel("x [m] (frames offset)")
     ax.set_yticks([])
     paths.append(_save(fig, stem, "sticks"))
     return paths
 
 
-def _legend(fig, gaits, colors):
-    handles = [fig.axes[0].plot([], [], color=c, lw=2)[0] for c in colors]
-    fig.legend(handles, [f"{g.speed_target:.2f} m/s" for g in gaits], loc="center right",
-               fontsize=8, title="speed", title_fontsize=8)
+def _legend(fig, gaits, colors, styles):
+    ax = fig.axes[0]
+    if len(set(styles)) == 1:
+        handles = [ax.plot([], [], color=c, lw=2)[0] for c in colors]
+        fig.legend(handles, [f"{g.speed_target:.2f} m/s" for g in gaits], loc="center right",
+                   fontsize=8, title="speed", title_fontsize=8)
+        return
+    # several slopes: one entry per speed (colour) and one per slope (line style)
+    speeds, handles, labels = {}, [], []
+    for g, c in zip(gaits, colors):
+        speeds.setdefault(round(g.speed_target, 9), c)
+    for v, c in sorted(speeds.items()):
+        handles.append(ax.plot([], [], color=c, lw=2)[0])
+        labels.append(f"{v:.2f} m/s")
+    for slope, ls in sorted({(round(g.slope, 12), ls) for g, ls in zip(gaits, styles)}):
+        handles.append(ax.plot([], [], color="0.3", lw=1.5, ls=ls)[0])
+        labels.append(f"slope {slope:+.3f} rad")
+    fig.legend(handles, labels, loc="center right", fontsize=8, title="speed, slope",
+               title_fontsize=8)
 
 
 def _save(fig, stem: Path, what: str) -> Path:

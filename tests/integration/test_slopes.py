@@ -123,7 +123,8 @@ def test_slope_gaits_are_certified_on_their_own_ground(slope_library, tmp_path):
 
 def test_slope_options_of_the_cli(slope_library, tmp_path, capsys):
     """`simulate --slope` between library slopes walks the interpolated gait; a slope outside
-    the library is bad input naming the option and the range (verify, simulate, regulate)."""
+    the library is bad input naming the option and the range (verify, simulate, regulate,
+    library plot)."""
     path = str(slope_library.path)
     rc = main(["simulate", path, "--speed", "0.45", "--slope", "0.025", "--steps", "2",
                "--no-animation", "-o", str(tmp_path / "sim")])
@@ -138,3 +139,13 @@ def test_slope_options_of_the_cli(slope_library, tmp_path, capsys):
     assert main(["regulate", path, "--profile", "0.45:2", "--slope", "0.025"]) == 2
     err = capsys.readouterr().err
     assert "--slope" in err and "not a slope of the library's gaits" in err and "0.05" in err
+    # `library plot` draws every slope (line styles) or the chosen ones
+    assert main(["library", "plot", path, "-o", str(tmp_path / "all")]) == 0
+    assert main(["library", "plot", path, "--slopes", "0.05", "-o", str(tmp_path / "up")]) == 0
+    for stem in ("all", "up"):
+        for what in ("outputs", "joints", "torques", "sticks"):
+            assert (tmp_path / f"{stem}_{what}.png").stat().st_size > 0
+    capsys.readouterr()
+    assert main(["library", "plot", path, "--slopes", "0.07"]) == 2
+    err = capsys.readouterr().err
+    assert "--slopes" in err and "0.07" in err and "0, 0.05" in err

@@ -203,7 +203,12 @@ class Solver(_Strict):
 
 class Library(_Strict):
     speeds_mps: list[float] = Field(min_length=1)
-    slopes_rad: list[float] | None = Field(None, description="default: the model's slope")
+    slopes_rad: list[float] | None = Field(
+        None, description="ground slopes (rad, positive uphill) of the library, default the "
+        "model's slope. The first is solved from the initial guess; each further slope's seed "
+        "starts from the solved seed nearest in slope, so the order is the continuation's path "
+        "(e.g. [0.0, -0.025, -0.05] walks down in steps; [-0.05, 0.0] starts the level seed "
+        "from the -0.05 rad one)")
     seed_speed_mps: float | None = Field(None, description="speed solved from the initial "
                                          "guess (default: the first speed)")
     max_retries: int = Field(3, ge=0, le=10, description="intermediate speeds tried before a "

@@ -148,7 +148,6 @@ def pinned_dynamics(model):
 
 
 def naive_guess(model, nodes, T, step_length=0.4, coordinates="floating"):
-    n = model.n_q
     L = step_length
     # two hand-made postures: legs spread symmetrically, torso upright
     th = np.arcsin(L / 2 / 0.8)

@@ -254,6 +254,24 @@ def cmd_library_show(args) -> int:
     return EXIT_OK
 
 
+def _library_slopes(option, slopes, gaits, *, between=False) -> None:
+    """Bad ``option`` values (rad) are bad input listing what there is: each of ``slopes`` must
+    be a slope of the accepted ``gaits`` or, with ``between``, inside their range."""
+    have = sorted({round(g.slope, 12) for g in gaits if g.accepted})
+    if not slopes or not have:
+        return
+    if between:
+        bad = [s for s in slopes if not have[0] - 1e-12 <= s <= have[-1] + 1e-12]
+        why, allowed = "outside the library's slopes", f"{have[0]:g} to {have[-1]:g} rad"
+    else:
+        bad = [s for s in slopes if not any(abs(s - h) < 1e-9 for h in have)]
+        why, allowed = "not a slope of the library's accepted gaits", ", ".join(
+            f"{h:g}" for h in have)
+    if bad:
+        raise ConfigError.single("command line", option, why,
+                                 value=bad if len(bad) > 1 else bad[0], allowed=allowed)
+
+
 def _library_speeds(text, gaits, what="gait") -> list[float] | None:
     """``--speeds`` (comma-separated m/s) parsed and checked against ``gaits`` (the ones the
     command can use, ``what`` they are); None without the option. A speed with no such gait is
@@ -281,12 +299,7 @@ def cmd_library_plot(args) -> int:
     slopes = None
     if args.slopes:
         slopes = [_float("--slopes", f"[{i}]", v) for i, v in enumerate(args.slopes.split(","))]
-        have = sorted({round(g.slope, 12) for g in lib.gaits if g.accepted})
-        missing = [s for s in slopes if not any(abs(s - h) < 1e-9 for h in have)]
-        if missing:
-            raise ConfigError.single("command line", "--slopes", "no accepted gait on these "
-                                     "slopes", value=missing,
-                                     allowed=", ".join(f"{h:g}" for h in have) or "none")
+        _library_slopes("--slopes", slopes, lib.gaits)
     out = args.output or Path(args.file).with_suffix("")
     paths = plot_library(model, lib, out, speeds=speeds, slopes=slopes)
     for p in paths:
@@ -335,17 +348,11 @@ def _verify(path, speeds, steps, eps, jacobian="variational", slopes=None) -> in
     from gaitopt.verify.controller import Gains
     from gaitopt.verify.report import plot_eigenvalues, verify_library
 
-    from gaitopt.library.interpolate import SlopeLibrary
     from gaitopt.library.io import read_library
 
     lib = read_library(path)
     eps = _gain(eps, lib)
-    if slopes:
-        lo, hi = SlopeLibrary(lib.gaits).slope_range
-        bad = [s for s in slopes if not lo - 1e-12 <= s <= hi + 1e-12]
-        if bad:
-            raise ConfigError.single("command line", "--slopes", "outside the library's slopes",
-                                     value=bad, allowed=f"{lo:g} to {hi:g} rad")
+    _library_slopes("--slopes", slopes, lib.gaits, between=True)
     print(f"closed loop with eps = {eps:g} 1/s", file=sys.stderr)
     t0 = time.perf_counter()
 
@@ -384,10 +391,7 @@ def cmd_simulate(args) -> int:
     args.eps = _gain(args.eps, lib)
     table = SlopeLibrary(lib.gaits)
     slope = float(table.slopes[0]) if args.slope is None else args.slope
-    lo, hi = table.slope_range
-    if not lo - 1e-12 <= slope <= hi + 1e-12:
-        raise ConfigError.single("--slope", "", "outside the library's slopes", value=slope,
-                                 allowed=f"{lo:g} to {hi:g} rad")
+    _library_slopes("--slope", [slope], lib.gaits, between=True)
     gait = table.at(args.speed, slope)
     data = parse_yaml(lib.model_yaml, args.file)
     mu = json.loads(lib.config_json).get("gait", {}).get("friction_coefficient", 0.7)
@@ -451,16 +455,13 @@ def cmd_regulate(args) -> int:
     from gaitopt.verify.regulate import (parse_profile, plot_regulation, regulate,
                                          write_regulation)
     from gaitopt.verify.simulate import Limits
-
     from gaitopt.verify.trajectory import ramp_model
 
     profile = parse_profile(args.profile)
     lib = read_library(args.file)
     slopes = sorted({round(g.slope, 12) for g in lib.gaits if g.accepted})
     slope = slopes[0] if slopes and args.slope is None else args.slope
-    if slopes and not any(abs(slope - s) < 1e-9 for s in slopes):
-        raise ConfigError.single("--slope", "", "not a slope of the library's gaits",
-                                 value=slope, allowed=", ".join(f"{s:g}" for s in slopes))
+    _library_slopes("--slope", [slope], lib.gaits)
     data = parse_yaml(lib.model_yaml, args.file)
     model = build_model(parse_model_spec(data, args.file))
     ground = args.ground_slope if args.ground_slope is not None else slope

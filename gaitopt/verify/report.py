@@ -146,12 +146,12 @@ def plot_eigenvalues(certs: list[Certificate], path) -> Path:
         markers = "osD^vP*hX<>"
         for i, slope in enumerate(slopes):
             group = [c for c in certs if abs(c.slope - slope) < 1e-12]
+            interp = all(g.interpolated for g in group)     # a slope between library slopes
             first = True
             for c in group:
                 if not c.eigenvalues.size:
                     continue
                 col = cm.viridis(0.05 + 0.85 * (c.speed - lo) / (hi - lo))
-                interp = all(g.interpolated for g in group)
                 ax.plot(np.real(c.eigenvalues), np.imag(c.eigenvalues), markers[i % len(markers)],
                         color=col, ms=6, mfc="none" if c.interpolated else col,
                         label=(f"slope {slope:+.3f} rad" + (" (interp.)" if interp else ""))

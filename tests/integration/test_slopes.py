@@ -138,7 +138,7 @@ def test_slope_options_of_the_cli(slope_library, tmp_path, capsys):
         assert "slope" in err and "0 to 0.05 rad" in err, err
     assert main(["regulate", path, "--profile", "0.45:2", "--slope", "0.025"]) == 2
     err = capsys.readouterr().err
-    assert "--slope" in err and "not a slope of the library's gaits" in err and "0.05" in err
+    assert "--slope" in err and "not a slope of the library's accepted gaits" in err and "0.05" in err
     # `library plot` draws every slope (line styles) or the chosen ones
     assert main(["library", "plot", path, "-o", str(tmp_path / "all")]) == 0
     assert main(["library", "plot", path, "--slopes", "0.05", "-o", str(tmp_path / "up")]) == 0

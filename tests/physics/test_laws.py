@@ -6,7 +6,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from conftest import project_to_nullspace, random_state
-from gaitopt.numeric import call, to_numpy
+from gaitopt.numeric import call
 
 N_STATES = 5
 

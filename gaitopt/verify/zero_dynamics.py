@@ -65,6 +65,11 @@ def restricted_poincare_map(model, gait, n_grid: int = 201) -> RestrictedMap:
     """Closed-form restricted Poincaré map of a one-domain, point-foot gait (see module doc)."""
     if len(model.hybrid) != 1 or len(gait.domains) != 1:
         raise ValueError("the closed-form restricted map is for one-domain gaits")
+    if abs(float(model.slope) - float(gait.slope)) > 1e-9:
+        # the guard is the model's ground: the gait's own ground is what its impact meets
+        raise ValueError(f"the gait was designed on a ground of {gait.slope:g} rad, the model "
+                         f"stands on {model.slope:g} rad: use a model of the gait's slope "
+                         "(gaitopt.verify.trajectory.ramp_model)")
     d = model.hybrid[0]
     c = d.contact
     tr = gait.domains[0]

@@ -8,13 +8,18 @@ import numpy as np
 import pytest
 
 from gaitopt.cli import main
+from gaitopt.config import parse_yaml
 from gaitopt.errors import GaitoptError
 from gaitopt.library.generate import generate_library
 from gaitopt.library.interpolate import GaitLibrary, OutOfRange, SlopeLibrary
 from gaitopt.library.io import read_library
 from gaitopt.model import load_model
 from gaitopt.verify.report import verify_library
+from gaitopt.verify.controller import Gains
+from gaitopt.verify.poincare import analyse
 from gaitopt.verify.simulate import HybridSimulator
+from gaitopt.verify.trajectory import ramp_model
+from gaitopt.verify.zero_dynamics import restricted_poincare_map
 
 ROOT = Path(__file__).resolve().parents[2]
 RUN = ROOT / "tests" / "data" / "rabbit_small.yaml"
@@ -106,6 +111,14 @@ def test_slope_gaits_are_certified_on_their_own_ground(slope_library, tmp_path):
     flat = load_model(ROOT / "configs" / "models" / "rabbit.yaml")
     with pytest.raises(GaitoptError, match="designed on a ground of 0.05 rad.*stands on 0 rad"):
         HybridSimulator(flat, sloped)
+    with pytest.raises(ValueError, match="designed on a ground of 0.05 rad"):
+        restricted_poincare_map(flat, sloped)
+    # on its own ground the full map's dominant eigenvalue at a high gain is the closed-form
+    # delta_zero^2 of the hybrid zero dynamics (1.5e-5 apart here; 8e-6 for the level gait)
+    ramp = ramp_model(parse_yaml(read_library(slope_library.path).model_yaml, "lib"), 0.05)
+    rz = restricted_poincare_map(ramp, sloped)
+    rho = analyse(HybridSimulator(ramp, sloped, Gains(eps=20.0))).spectral_radius
+    assert rz.exists and abs(rz.eigenvalue - rho) < 5e-5, (rz.eigenvalue, rho)
 
     path = tmp_path / "slopes.h5"
     shutil.copy(slope_library.path, path)

@@ -37,7 +37,7 @@ import numpy as np
 from gaitopt.collocation.problem import GaitProblem
 from gaitopt.collocation.regrid import regrid
 from gaitopt.collocation.seed import seed_guess
-from gaitopt.collocation.solve import GaitSolver
+from gaitopt.collocation.solve import GaitSolver, SolveStatus
 from gaitopt.collocation.transcription import GaitNLP, unpack_gait
 from gaitopt.errors import ConfigError
 from gaitopt.library.gait import Gait, solve_totals
@@ -191,39 +191,50 @@ class LibraryBuilder:
         The returned gait's ``solve_stats`` count all of that work: ``attempts`` (IPOPT solves,
         the failed starts and restarts and a bisection's intermediate gaits included),
         ``total_iterations`` and ``total_wall_time_s`` (s); ``iterations`` and
-        ``wall_time_s`` stay those of its own, last solve."""
-        spent: list[tuple[int, int, float]] = []   # work not yet in a returned gait's totals
+        ``wall_time_s`` stay those of its own, last solve. A speed given up returns its most
+        telling attempt (:func:`_telling`): a solve that converged to a gait the check refused
+        rather than a later restart that ran out of iterations."""
+        work: list[tuple[int, int, float]] = []   # every solve made here, the result's included
+        tried: list[tuple[str, Gait]] = []        # the failed attempts at ``speed``
+
+        def attempt(g: Gait, start: str) -> Gait:
+            work.append(solve_totals(g.solve_stats))
+            if not g.accepted:
+                tried.append((start, g))
+            return g
 
         def done(g: Gait) -> Gait:
-            a, it, wall = solve_totals(g.solve_stats)
-            for a_, it_, wall_ in spent:
-                a, it, wall = a + a_, it + it_, wall + wall_
-            g.solve_stats.update(attempts=a, total_iterations=it, total_wall_time_s=wall)
+            if not g.accepted:
+                g = _telling(tried)
+            g.solve_stats.update(attempts=sum(w[0] for w in work),
+                                 total_iterations=sum(w[1] for w in work),
+                                 total_wall_time_s=sum(w[2] for w in work))
             return g
 
         if guess is not None:
-            gait = self.solve(speed, slope, guess)
+            gait = attempt(self.solve(speed, slope, guess), "the secant prediction")
             if gait.accepted:
                 return done(gait)
             self._report("retry", gait, "retrying from the neighbour's solution")
-            spent.append(solve_totals(gait.solve_stats))
-        gait = self.solve(speed, slope, warm)
+        gait = attempt(self.solve(speed, slope, warm),
+                       "the initial guess" if warm is None else "the neighbour's solution")
         if not gait.accepted and warm is not None and warm.lam_x is not None:
             self._report("retry", gait, "retrying from the neighbour's primal point")
-            spent.append(solve_totals(gait.solve_stats))
             primal = Gait(**{**warm.__dict__, "lam_x": None, "lam_g": None})
-            gait = self.solve(speed, slope, primal, retry=True)
+            gait = attempt(self.solve(speed, slope, primal, retry=True),
+                           "a restart from the neighbour's primal point")
         if gait.accepted or warm is None or depth >= self.cfg.library.max_retries:
             return done(gait)
         mid = 0.5 * (warm.speed_target + speed) if warm.slope == slope else speed
         mid_slope = slope if warm.slope == slope else 0.5 * (warm.slope + slope)
-        self._report("retry", gait, f"retrying through v={mid:.4g} m/s, slope={mid_slope:.4g}")
+        via = f"v={mid:.4g} m/s, slope={mid_slope:.4g}"
+        self._report("retry", gait, f"retrying through {via}")
         between = self._step(mid, mid_slope, warm, depth + 1)
-        spent.append(solve_totals(between.solve_stats))
+        work.append(solve_totals(between.solve_stats))
         if not between.accepted:
             return done(gait)
-        spent.append(solve_totals(gait.solve_stats))
-        return done(self._step(speed, slope, between, depth + 1))
+        return done(attempt(self._step(speed, slope, between, depth + 1),
+                            f"the bisection's gait at {via}"))
 
     def _staged(self, speed, slope, start: Gait, stages: int) -> Gait:
         """Continuation on the variable bounds from ``start`` (another library's gait): the
@@ -525,6 +536,19 @@ def _seed_start(solved: list[Gait], slope: float) -> tuple[Gait | None, Gait | N
     behind = [g for g in solved if side != 0 and np.sign(near.slope - g.slope) == side]
     before = min(behind, key=lambda g: abs(near.slope - g.slope)) if behind else None
     return near, before
+
+
+def _telling(tried: list[tuple[str, Gait]]) -> Gait:
+    """Of the failed attempts at one speed, as (where it started, gait) in the order made: the
+    first whose solve converged (the check refused its gait) — it says why the speed is not in
+    the library better than a restart that ran out of iterations — else the last; its reason
+    then names the others' starts and statuses."""
+    converged = [(start, g) for start, g in tried if g.status == SolveStatus.SUCCEEDED.name]
+    start, pick = converged[0] if converged else tried[-1]
+    others = [f"{s}: {g.status}" for s, g in tried if g is not pick]
+    if others:
+        pick.reason = f"{pick.reason} (from {start}; other attempts: {', '.join(others)})"
+    return pick
 
 
 def _failure(g: Gait) -> Failure:

@@ -571,12 +571,45 @@ def test_a_failed_step_retries_through_an_intermediate_speed_and_counts_the_work
     _plant(monkeypatch, solves, lambda v, w: v == 0.6)
     res, _ = _sweep(over + ["library.max_retries=1"])
     assert [g.speed_target for g in res.gaits] == [0.5]
-    assert [(f.speed_target, f.reason) for f in res.failures] == [(0.6, "planted failure")]
+    # recorded by its first attempt, whose solve converged (the planted check failure), not by
+    # the restart after it; the reason names the other attempts
+    (f,) = res.failures
+    assert f.speed_target == 0.6 and f.status == "SUCCEEDED"
+    assert f.reason.startswith("planted failure (from the neighbour's solution; other "
+                               "attempts: a restart from the neighbour's primal point: ")
+    assert "the bisection's gait at v=0.55 m/s, slope=0: SUCCEEDED)" in f.reason
     # 0.6 from 0.5 (warm, restart), 0.55 from 0.5, 0.6 from 0.55 (warm, restart): then given up
     assert [(v, w) for v, w, _ in solves[1:]] == [(0.6, 0.5), (0.6, 0.5), (0.55, 0.5),
                                                  (0.6, 0.55), (0.6, 0.55)]
     # the failure's iterations are those of all the attempts, the intermediate gait's included
     assert res.failures[0].iterations == sum(it for _, _, it in solves[1:])
+
+
+def test_a_given_up_speed_is_recorded_by_its_converged_attempt(monkeypatch):
+    """0.6 m/s from 0.5 m/s converges to a gait the check refuses (planted), and the restart
+    from the neighbour's primal point runs out of iterations (planted): the failure record is
+    the converged attempt's — IPOPT's success with the check's reason, the restart named after
+    it — not the restart's MAX_ITER, and its iterations are both attempts'."""
+    solves = []
+
+    def solve(self, speed, slope, warm=None, retry=False):
+        g = _SOLVE(self, speed, slope, warm, retry)
+        solves.append((speed, retry, g.solve_stats["iterations"]))
+        if speed == 0.6 and retry:
+            g.accepted, g.status, g.reason = False, "MAX_ITER", "IPOPT: Maximum_Iterations_Exceeded"
+        elif speed == 0.6:
+            g.accepted, g.reason = False, "check failed: planted"
+        return g
+
+    monkeypatch.setattr(LibraryBuilder, "solve", solve)
+    res, _ = _sweep(["library.speeds_mps=[0.5,0.6]", "library.seed_speed_mps=0.5",
+                     "library.max_retries=0"])
+    assert [(v, r) for v, r, _ in solves] == [(0.5, False), (0.6, False), (0.6, True)]
+    (f,) = res.failures
+    assert (f.speed_target, f.status) == (0.6, "SUCCEEDED")
+    assert f.reason == ("check failed: planted (from the neighbour's solution; other "
+                        "attempts: a restart from the neighbour's primal point: MAX_ITER)")
+    assert f.iterations == solves[1][2] + solves[2][2]
 
 
 def test_a_failed_seed_falls_back_to_the_nearest_speeds(monkeypatch):
@@ -623,5 +656,8 @@ def test_a_failed_seed_falls_back_to_the_nearest_speeds(monkeypatch):
                      "library.max_retries=0"], events.append)
     assert [(v, w) for v, w, _ in solves] == [(0.5, None), (0.5, 0.5), (0.5, 0.5), (0.5, None)]
     assert [g.slope for g in res.gaits] == [0.0, 0.03] and not res.failures
-    assert [e.message for e in events if e.kind == "retry"][-1] == \
-        "seed at 0.5 m/s: planted failure; solving it from the initial guess"
+    last = [e.message for e in events if e.kind == "retry"][-1]
+    assert last.startswith("seed at 0.5 m/s: planted failure (from the neighbour's "
+                           "solution; other attempts: a restart from the neighbour's primal "
+                           "point: SUCCEEDED)")
+    assert last.endswith("; solving it from the initial guess")

@@ -9,7 +9,9 @@ the primal start is the secant through its last two gaits (a predictor-corrector
 if that start fails, the step is solved from the neighbour itself). When a step fails,
 intermediate speeds are tried (bisection, up to ``max_retries`` levels) before the speed is given
 up; a given-up speed is recorded as a failure with IPOPT's status and the chain continues from
-its last good gait. Further slopes are reached by continuation in slope from the seed gait.
+its last good gait — or from the given-up speed's own solution when IPOPT converged there and only
+the check refused the gait (likewise an intermediate speed of a bisection): a solution of the NLP
+is a warm start, never a library gait. Further slopes are reached by continuation in slope from the seed gait.
 Every solved gait is re-checked without the solver (:mod:`gaitopt.verify.checks`) and enters the
 library only if the solver succeeded *and* the checks pass.
 
@@ -191,9 +193,11 @@ class LibraryBuilder:
         The returned gait's ``solve_stats`` count all of that work: ``attempts`` (IPOPT solves,
         the failed starts and restarts and a bisection's intermediate gaits included),
         ``total_iterations`` and ``total_wall_time_s`` (s); ``iterations`` and
-        ``wall_time_s`` stay those of its own, last solve. A speed given up returns its most
-        telling attempt (:func:`_telling`): a solve that converged to a gait the check refused
-        rather than a later restart that ran out of iterations."""
+        ``wall_time_s`` stay those of its own, last solve. A solve from ``warm`` that converges
+        to a gait the check refuses ends the step there (restarts and bisection are for solves
+        that do not converge). A speed given up returns its most telling attempt
+        (:func:`_telling`): a solve that converged to a gait the check refused rather than a
+        restart that ran out of iterations."""
         work: list[tuple[int, int, float]] = []   # every solve made here, the result's included
         tried: list[tuple[str, Gait]] = []        # the failed attempts at ``speed``
 
@@ -204,8 +208,8 @@ class LibraryBuilder:
             return g
 
         def done(g: Gait) -> Gait:
-            if not g.accepted:
-                g = _telling(tried)
+            if not g.accepted:    # the reason names the other attempts at the outermost level
+                g = _telling(tried, annotate=depth == 0)
             g.solve_stats.update(attempts=sum(w[0] for w in work),
                                  total_iterations=sum(w[1] for w in work),
                                  total_wall_time_s=sum(w[2] for w in work))
@@ -218,6 +222,10 @@ class LibraryBuilder:
             self._report("retry", gait, "retrying from the neighbour's solution")
         gait = attempt(self.solve(speed, slope, warm),
                        "the initial guess" if warm is None else "the neighbour's solution")
+        if not gait.accepted and _converged(gait):
+            # IPOPT converged and the check refused the gait: the restart and the bisection are
+            # for solves that do not converge, not for the verdict on the NLP's solution
+            return done(gait)
         if not gait.accepted and warm is not None and warm.lam_x is not None:
             self._report("retry", gait, "retrying from the neighbour's primal point")
             primal = Gait(**{**warm.__dict__, "lam_x": None, "lam_g": None})
@@ -231,7 +239,7 @@ class LibraryBuilder:
         self._report("retry", gait, f"retrying through {via}")
         between = self._step(mid, mid_slope, warm, depth + 1)
         work.append(solve_totals(between.solve_stats))
-        if not between.accepted:
+        if not (between.accepted or _converged(between)):
             return done(gait)
         return done(attempt(self._step(speed, slope, between, depth + 1),
                             f"the bisection's gait at {via}"))
@@ -339,6 +347,10 @@ class LibraryBuilder:
                 failures.append(_failure(g))
                 callback(failures[-1])
                 self._report("failure", g)
+                if _converged(g):
+                    # refused by the check, but a solution of the NLP at this speed: the
+                    # chain's next warm start (the library never holds it)
+                    prev, last = last, g
         return gaits, failures
 
     # ---------------------------------------------------------------------------- library
@@ -538,15 +550,21 @@ def _seed_start(solved: list[Gait], slope: float) -> tuple[Gait | None, Gait | N
     return near, before
 
 
-def _telling(tried: list[tuple[str, Gait]]) -> Gait:
+def _converged(g: Gait) -> bool:
+    """IPOPT converged to ``g`` (whatever the check said), with multipliers to warm-start from."""
+    return g.status == SolveStatus.SUCCEEDED.name and g.lam_x is not None
+
+
+def _telling(tried: list[tuple[str, Gait]], annotate: bool = True) -> Gait:
     """Of the failed attempts at one speed, as (where it started, gait) in the order made: the
     first whose solve converged (the check refused its gait) — it says why the speed is not in
-    the library better than a restart that ran out of iterations — else the last; its reason
-    then names the others' starts and statuses."""
-    converged = [(start, g) for start, g in tried if g.status == SolveStatus.SUCCEEDED.name]
+    the library better than a restart that ran out of iterations — else the last; with
+    ``annotate`` its reason then names the others' starts and statuses."""
+    converged = [(start, g) for start, g in tried if _converged(g)]
     start, pick = converged[0] if converged else tried[-1]
-    others = [f"{s}: {g.status}" for s, g in tried if g is not pick]
-    if others:
+    others = [f"{s}: {g.status}" + (", check failed" if _converged(g) else "")
+              for s, g in tried if g is not pick]
+    if others and annotate:
         pick.reason = f"{pick.reason} (from {start}; other attempts: {', '.join(others)})"
     return pick
 

@@ -529,16 +529,16 @@ _SOLVE = LibraryBuilder.solve   # the real one, for _plant's wrappers
 
 def _plant(monkeypatch, solves, fails):
     """Wrap ``LibraryBuilder.solve``: every solve is recorded in ``solves`` as (speed, the warm
-    start's speed or None for a cold solve, iterations), and its gait is marked failed ("planted
-    failure") when ``fails(speed, warm start's speed or None)``. A second call replaces the
-    first one's wrapper."""
+    start's speed or None for a cold solve, iterations), and its gait is marked failed as a solve
+    that did not converge (status MAX_ITER, reason "planted failure") when ``fails(speed, warm
+    start's speed or None)``. A second call replaces the first one's wrapper."""
 
     def solve(self, speed, slope, warm=None, retry=False):
         g = _SOLVE(self, speed, slope, warm, retry)
         w = None if warm is None else round(warm.speed_target, 9)
         solves.append((speed, w, g.solve_stats["iterations"]))
         if fails(speed, w):
-            g.accepted, g.reason = False, "planted failure"
+            g.accepted, g.status, g.reason = False, "MAX_ITER", "planted failure"
         return g
 
     monkeypatch.setattr(LibraryBuilder, "solve", solve)
@@ -571,13 +571,12 @@ def test_a_failed_step_retries_through_an_intermediate_speed_and_counts_the_work
     _plant(monkeypatch, solves, lambda v, w: v == 0.6)
     res, _ = _sweep(over + ["library.max_retries=1"])
     assert [g.speed_target for g in res.gaits] == [0.5]
-    # recorded by its first attempt, whose solve converged (the planted check failure), not by
-    # the restart after it; the reason names the other attempts
+    # no attempt converged: recorded by the last, the reason naming the others
     (f,) = res.failures
-    assert f.speed_target == 0.6 and f.status == "SUCCEEDED"
-    assert f.reason.startswith("planted failure (from the neighbour's solution; other "
-                               "attempts: a restart from the neighbour's primal point: ")
-    assert "the bisection's gait at v=0.55 m/s, slope=0: SUCCEEDED)" in f.reason
+    assert f.speed_target == 0.6 and f.status == "MAX_ITER"
+    assert f.reason == ("planted failure (from the bisection's gait at v=0.55 m/s, slope=0; "
+                        "other attempts: the neighbour's solution: MAX_ITER, a restart from the "
+                        "neighbour's primal point: MAX_ITER)")
     # 0.6 from 0.5 (warm, restart), 0.55 from 0.5, 0.6 from 0.55 (warm, restart): then given up
     assert [(v, w) for v, w, _ in solves[1:]] == [(0.6, 0.5), (0.6, 0.5), (0.55, 0.5),
                                                  (0.6, 0.55), (0.6, 0.55)]
@@ -586,30 +585,84 @@ def test_a_failed_step_retries_through_an_intermediate_speed_and_counts_the_work
 
 
 def test_a_given_up_speed_is_recorded_by_its_converged_attempt(monkeypatch):
-    """0.6 m/s from 0.5 m/s converges to a gait the check refuses (planted), and the restart
-    from the neighbour's primal point runs out of iterations (planted): the failure record is
-    the converged attempt's — IPOPT's success with the check's reason, the restart named after
-    it — not the restart's MAX_ITER, and its iterations are both attempts'."""
+    """At 0.6 m/s the secant prediction converges to a gait the check refuses (planted); the
+    start from the neighbour's solution and the restart from its primal point run out of
+    iterations (planted). The failure record is the converged attempt's — IPOPT's success with
+    the check's reason, the other attempts named after it — not the last restart's MAX_ITER, and
+    its iterations are all three attempts'. A solve from the neighbour's solution that converges
+    to a refused gait ends the step: no restart, no bisection."""
     solves = []
 
-    def solve(self, speed, slope, warm=None, retry=False):
-        g = _SOLVE(self, speed, slope, warm, retry)
-        solves.append((speed, retry, g.solve_stats["iterations"]))
-        if speed == 0.6 and retry:
-            g.accepted, g.status, g.reason = False, "MAX_ITER", "IPOPT: Maximum_Iterations_Exceeded"
-        elif speed == 0.6:
-            g.accepted, g.reason = False, "check failed: planted"
-        return g
+    def plant(refuse_first):
+        def solve(self, speed, slope, warm=None, retry=False):
+            g = _SOLVE(self, speed, slope, warm, retry)
+            solves.append((speed, retry, g.solve_stats["iterations"]))
+            first = sum(v == speed for v, _, _ in solves) == 1
+            if speed == 0.6 and (first or not refuse_first):
+                g.accepted, g.reason = False, "check failed: planted"
+            elif speed == 0.6:
+                g.accepted, g.status, g.reason = False, "MAX_ITER", "IPOPT: planted"
+            return g
+        monkeypatch.setattr(LibraryBuilder, "solve", solve)
 
-    monkeypatch.setattr(LibraryBuilder, "solve", solve)
-    res, _ = _sweep(["library.speeds_mps=[0.5,0.6]", "library.seed_speed_mps=0.5",
-                     "library.max_retries=0"])
-    assert [(v, r) for v, r, _ in solves] == [(0.5, False), (0.6, False), (0.6, True)]
+    over = ["library.speeds_mps=[0.4,0.5,0.6]", "library.seed_speed_mps=0.4",
+            "library.max_retries=1"]
+    plant(refuse_first=True)
+    res, _ = _sweep(over)
+    assert [(v, r) for v, r, _ in solves] == [(0.4, False), (0.5, False), (0.6, False),
+                                              (0.6, False), (0.6, True), (0.55, False),
+                                              (0.6, False), (0.6, True)]
     (f,) = res.failures
     assert (f.speed_target, f.status) == (0.6, "SUCCEEDED")
-    assert f.reason == ("check failed: planted (from the neighbour's solution; other "
-                        "attempts: a restart from the neighbour's primal point: MAX_ITER)")
-    assert f.iterations == solves[1][2] + solves[2][2]
+    assert f.reason == ("check failed: planted (from the secant prediction; other attempts: the "
+                        "neighbour's solution: MAX_ITER, a restart from the neighbour's primal "
+                        "point: MAX_ITER, the bisection's gait at v=0.55 m/s, slope=0: MAX_ITER)")
+    assert f.iterations == sum(it for v, _, it in solves[2:])
+
+    solves.clear()
+    plant(refuse_first=False)    # every solve at 0.6 m/s converges to a refused gait
+    res, _ = _sweep(over)
+    assert [(v, r) for v, r, _ in solves] == [(0.4, False), (0.5, False), (0.6, False),
+                                              (0.6, False)]
+    assert res.failures[0].reason == ("check failed: planted (from the secant prediction; "
+                                      "other attempts: the neighbour's solution: SUCCEEDED, "
+                                      "check failed)")
+
+
+def test_continuation_goes_on_from_a_converged_gait_the_check_refused(monkeypatch):
+    """A gait IPOPT converged to but the check refused (planted) is never stored, yet it is a
+    solution of the NLP: the chain's next speed starts from it (0.6 m/s from the refused 0.5 m/s
+    gait, not from 0.4 m/s), and a bisection goes on through a refused intermediate gait (0.6
+    m/s from the refused 0.55 m/s one after the direct step ran out of iterations)."""
+    solves = []
+
+    def plant(refuse=(), stop=()):
+        def solve(self, speed, slope, warm=None, retry=False):
+            g = _SOLVE(self, speed, slope, warm, retry)
+            w = None if warm is None else round(warm.speed_target, 9)
+            solves.append((speed, w, retry))
+            if (speed, w) in stop:
+                g.accepted, g.status, g.reason = False, "MAX_ITER", "IPOPT: planted"
+            elif speed in refuse:
+                g.accepted, g.reason = False, "check failed: planted"
+            return g
+        monkeypatch.setattr(LibraryBuilder, "solve", solve)
+
+    plant(refuse=(0.5,))
+    res, _ = _sweep(["library.speeds_mps=[0.4,0.5,0.6]", "library.seed_speed_mps=0.4",
+                     "library.predictor=none"])
+    assert solves == [(0.4, None, False), (0.5, 0.4, False), (0.6, 0.5, False)]
+    assert [g.speed_target for g in res.gaits] == [0.4, 0.6]
+    assert [(f.speed_target, f.status) for f in res.failures] == [(0.5, "SUCCEEDED")]
+
+    solves.clear()
+    plant(refuse=(0.55,), stop=((0.6, 0.5),))
+    res, _ = _sweep(["library.speeds_mps=[0.5,0.6]", "library.seed_speed_mps=0.5",
+                     "library.max_retries=1"])
+    assert solves == [(0.5, None, False), (0.6, 0.5, False), (0.6, 0.5, True),
+                      (0.55, 0.5, False), (0.6, 0.55, False)]
+    assert [g.speed_target for g in res.gaits] == [0.5, 0.6] and not res.failures
+    assert res.gaits[1].solve_stats["attempts"] == 4
 
 
 def test_a_failed_seed_falls_back_to_the_nearest_speeds(monkeypatch):
@@ -645,7 +698,7 @@ def test_a_failed_seed_falls_back_to_the_nearest_speeds(monkeypatch):
     solves.clear()
     res, _ = _sweep(over + ["library.seed_fallback=0"])
     assert [(v, w) for v, w, _ in solves] == [(0.5, None)]
-    assert [f.status for f in res.failures] == ["SUCCEEDED", "NOT_ATTEMPTED", "NOT_ATTEMPTED"]
+    assert [f.status for f in res.failures] == ["MAX_ITER", "NOT_ATTEMPTED", "NOT_ATTEMPTED"]
 
     # a further slope's seed, started from the first slope's, fails (and its restart from that
     # primal point): the seed speed is solved there from the initial guess
@@ -657,7 +710,6 @@ def test_a_failed_seed_falls_back_to_the_nearest_speeds(monkeypatch):
     assert [(v, w) for v, w, _ in solves] == [(0.5, None), (0.5, 0.5), (0.5, 0.5), (0.5, None)]
     assert [g.slope for g in res.gaits] == [0.0, 0.03] and not res.failures
     last = [e.message for e in events if e.kind == "retry"][-1]
-    assert last.startswith("seed at 0.5 m/s: planted failure (from the neighbour's "
-                           "solution; other attempts: a restart from the neighbour's primal "
-                           "point: SUCCEEDED)")
-    assert last.endswith("; solving it from the initial guess")
+    assert last == ("seed at 0.5 m/s: planted failure (from a restart from the neighbour's "
+                    "primal point; other attempts: the neighbour's solution: MAX_ITER); solving "
+                    "it from the initial guess")

@@ -122,8 +122,8 @@ class SlopeLibrary:
         lo, hi = self.speed_range(slope)
         if lo > hi:
             raise OutOfRange(f"the library slopes {self.slopes[j]} and {self.slopes[k]} rad "
-                             f"around {slope} rad have no speed in common ({self.libraries[j].range}"
-                             f" and {self.libraries[k].range} m/s)")
+                             f"around {slope} rad have no speed in common "
+                             f"({self.libraries[j].range} and {self.libraries[k].range} m/s)")
         if not lo <= speed <= hi:
             if not clip:
                 raise OutOfRange(f"speed {speed} m/s is outside [{lo}, {hi}] m/s, the speeds the "

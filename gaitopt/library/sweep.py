@@ -9,9 +9,10 @@ the primal start is the secant through its last two gaits (a predictor-corrector
 if that start fails, the step is solved from the neighbour itself). When a step fails,
 intermediate speeds are tried (bisection, up to ``max_retries`` levels) before the speed is given
 up; a given-up speed is recorded as a failure with IPOPT's status and the chain continues from
-its last good gait — or from the given-up speed's own solution when IPOPT converged there and only
-the check refused the gait (likewise an intermediate speed of a bisection): a solution of the NLP
-is a warm start, never a library gait. Further slopes are reached by continuation in slope from the seed gait.
+its last good gait — or from the given-up speed's own solution when IPOPT converged there and
+only the check refused the gait (likewise an intermediate speed of a bisection): a solution of
+the NLP is a warm start, never a library gait. Further slopes are reached by continuation in
+slope from the seed gait.
 Every solved gait is re-checked without the solver (:mod:`gaitopt.verify.checks`) and enters the
 library only if the solver succeeded *and* the checks pass.
 

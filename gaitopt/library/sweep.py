@@ -195,8 +195,8 @@ class LibraryBuilder:
         the failed starts and restarts and a bisection's intermediate gaits included),
         ``total_iterations`` and ``total_wall_time_s`` (s); ``iterations`` and
         ``wall_time_s`` stay those of its own, last solve. A solve from ``warm`` that converges
-        to a gait the check refuses ends the step there (restarts and bisection are for solves
-        that do not converge). A speed given up returns its most telling attempt
+        to a gait the check refuses is not restarted (only bisected). A speed given up returns
+        its most telling attempt
         (:func:`_telling`): a solve that converged to a gait the check refused rather than a
         restart that ran out of iterations."""
         work: list[tuple[int, int, float]] = []   # every solve made here, the result's included
@@ -223,11 +223,10 @@ class LibraryBuilder:
             self._report("retry", gait, "retrying from the neighbour's solution")
         gait = attempt(self.solve(speed, slope, warm),
                        "the initial guess" if warm is None else "the neighbour's solution")
-        if not gait.accepted and _converged(gait):
-            # IPOPT converged and the check refused the gait: the restart and the bisection are
-            # for solves that do not converge, not for the verdict on the NLP's solution
-            return done(gait)
-        if not gait.accepted and warm is not None and warm.lam_x is not None:
+        # a restart of a solve that converged (to a gait the check refused) could only find
+        # that solution again: restarts are for solves that do not converge
+        if (not gait.accepted and not _converged(gait) and warm is not None
+                and warm.lam_x is not None):
             self._report("retry", gait, "retrying from the neighbour's primal point")
             primal = Gait(**{**warm.__dict__, "lam_x": None, "lam_g": None})
             gait = attempt(self.solve(speed, slope, primal, retry=True),

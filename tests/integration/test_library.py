@@ -589,8 +589,9 @@ def test_a_given_up_speed_is_recorded_by_its_converged_attempt(monkeypatch):
     start from the neighbour's solution and the restart from its primal point run out of
     iterations (planted). The failure record is the converged attempt's — IPOPT's success with
     the check's reason, the other attempts named after it — not the last restart's MAX_ITER, and
-    its iterations are all three attempts'. A solve from the neighbour's solution that converges
-    to a refused gait ends the step: no restart, no bisection."""
+    its iterations are all the attempts'. A solve from the neighbour's solution that converges
+    to a refused gait is not restarted from the primal point (it could only find it again), but
+    the intermediate speed is still tried."""
     solves = []
 
     def plant(refuse_first):
@@ -623,10 +624,11 @@ def test_a_given_up_speed_is_recorded_by_its_converged_attempt(monkeypatch):
     plant(refuse_first=False)    # every solve at 0.6 m/s converges to a refused gait
     res, _ = _sweep(over)
     assert [(v, r) for v, r, _ in solves] == [(0.4, False), (0.5, False), (0.6, False),
-                                              (0.6, False)]
-    assert res.failures[0].reason == ("check failed: planted (from the secant prediction; "
-                                      "other attempts: the neighbour's solution: SUCCEEDED, "
-                                      "check failed)")
+                                              (0.6, False), (0.55, False), (0.6, False)]
+    assert res.failures[0].reason == (
+        "check failed: planted (from the secant prediction; other attempts: the neighbour's "
+        "solution: SUCCEEDED, check failed, the bisection's gait at v=0.55 m/s, slope=0: "
+        "SUCCEEDED, check failed)")
 
 
 def test_continuation_goes_on_from_a_converged_gait_the_check_refused(monkeypatch):
@@ -650,7 +652,7 @@ def test_continuation_goes_on_from_a_converged_gait_the_check_refused(monkeypatc
 
     plant(refuse=(0.5,))
     res, _ = _sweep(["library.speeds_mps=[0.4,0.5,0.6]", "library.seed_speed_mps=0.4",
-                     "library.predictor=none"])
+                     "library.predictor=none", "library.max_retries=0"])
     assert solves == [(0.4, None, False), (0.5, 0.4, False), (0.6, 0.5, False)]
     assert [g.speed_target for g in res.gaits] == [0.4, 0.6]
     assert [(f.speed_target, f.status) for f in res.failures] == [(0.5, "SUCCEEDED")]

@@ -378,7 +378,6 @@ def cmd_simulate(args) -> int:
     from gaitopt.config import parse_yaml
     from gaitopt.library.interpolate import SlopeLibrary
     from gaitopt.library.io import read_library
-    from gaitopt.model import build_model, parse_model_spec
     from gaitopt.verify.controller import Gains
     from gaitopt.verify.simulate import HybridSimulator, Limits
     from gaitopt.verify.trajectory import (animate, parse_perturbation, plot_simulation,
@@ -403,11 +402,9 @@ def cmd_simulate(args) -> int:
         model, gait, x_start = on_ramp(data, gait, args.ground_slope, args.file)
     else:
         # the gait walks on the ground it was designed for (a slope library's own slope)
-        from gaitopt.verify.trajectory import ramp_model
+        from gaitopt.verify.trajectory import model_on_ground
 
-        model = build_model(parse_model_spec(data, args.file))
-        if abs(model.slope - gait.slope) > 1e-12:
-            model = ramp_model(data, gait.slope, args.file)
+        model = model_on_ground(data, gait.slope, args.file)
     if args.decentralized and (model.n_h == 0 or
                                not set(model.human_joints).isdisjoint(model.robot_joints)):
         raise ConfigError.single("--decentralized", "", "needs human inputs on the human's own "
@@ -455,7 +452,7 @@ def cmd_regulate(args) -> int:
     from gaitopt.verify.regulate import (parse_profile, plot_regulation, regulate,
                                          write_regulation)
     from gaitopt.verify.simulate import Limits
-    from gaitopt.verify.trajectory import ramp_model
+    from gaitopt.verify.trajectory import model_on_ground
 
     profile = parse_profile(args.profile)
     lib = read_library(args.file)
@@ -463,10 +460,9 @@ def cmd_regulate(args) -> int:
     slope = slopes[0] if slopes and args.slope is None else args.slope
     _library_slopes("--slope", [slope], lib.gaits)
     data = parse_yaml(lib.model_yaml, args.file)
-    model = build_model(parse_model_spec(data, args.file))
     ground = args.ground_slope if args.ground_slope is not None else slope
-    if slopes and abs(model.slope - ground) > 1e-12:
-        model = ramp_model(data, ground, args.file)
+    model = (model_on_ground(data, ground, args.file) if ground is not None
+             else build_model(parse_model_spec(data, args.file)))
     if "torso_pitch" not in model.human_joints:
         raise ConfigError.single(str(args.file), "model", "speed regulation needs a human "
                                  "torso joint 'torso_pitch'", value=model.name,

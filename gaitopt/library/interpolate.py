@@ -90,7 +90,7 @@ class SlopeLibrary:
         lo_s, hi_s = self.slope_range
         if not lo_s - 1e-12 <= slope <= hi_s + 1e-12:
             raise OutOfRange(f"slope {slope} rad is outside the library's slopes "
-                             f"[{lo_s}, {hi_s}] rad")
+                             f"[{lo_s}, {hi_s}] rad (at: pass clip=True to use the nearest end)")
         exact = np.flatnonzero(np.abs(self.slopes - slope) < 1e-12)
         if exact.size:
             return int(exact[0]), int(exact[0])
@@ -110,13 +110,9 @@ class SlopeLibrary:
         (speed, slope), otherwise interpolated (eq. (16) in speed, then linearly in slope).
         Outside the slopes, or outside the speeds both neighbouring slopes cover, it is an
         error unless ``clip`` (then the nearest slope, the nearest such speed)."""
-        lo_s, hi_s = self.slope_range
-        if not lo_s - 1e-12 <= slope <= hi_s + 1e-12:
-            if not clip:
-                raise OutOfRange(f"slope {slope} rad is outside the library's slopes "
-                                 f"[{lo_s}, {hi_s}] rad (pass clip=True to use the nearest end)")
-            slope = min(max(slope, lo_s), hi_s)
-        j, k = self.neighbours(slope)
+        if clip:
+            slope = min(max(slope, self.slope_range[0]), self.slope_range[1])
+        j, k = self.neighbours(slope)     # outside the slopes: OutOfRange
         if j == k:
             return self.libraries[j].at(speed, clip=clip)
         lo, hi = self.speed_range(slope)

@@ -19,7 +19,7 @@ import numpy as np
 from gaitopt.config import parse_yaml
 from gaitopt.library.interpolate import SlopeLibrary
 from gaitopt.library.io import read_library, write_library
-from gaitopt.model import build_model, parse_model_spec
+from gaitopt.model import parse_model_spec
 from gaitopt.verify.controller import Gains
 from gaitopt.verify.poincare import analyse
 from gaitopt.verify.simulate import HybridSimulator, Limits
@@ -67,18 +67,17 @@ def verify_library(path, *, speeds: list[float] | None = None,
     the library speeds of the lower neighbouring slope that both neighbours cover; write the
     results into the file's ``verification`` group. Each gait walks on a model of its own
     ground slope (the file's model YAML with ``ground_slope`` set to the gait's)."""
-    from gaitopt.verify.trajectory import ramp_model
+    from gaitopt.verify.trajectory import model_on_ground
 
     path = Path(path)
     lib = read_library(path)
     data = parse_yaml(lib.model_yaml, path)
-    base = build_model(parse_model_spec(data, path))
-    models = {round(base.slope, 12): base}
+    models: dict = {}
 
     def model_on(slope: float):
         key = round(float(slope), 12)
         if key not in models:
-            models[key] = ramp_model(data, key, path)
+            models[key] = model_on_ground(data, key, path)
         return models[key]
 
     # admissibility as the gaits were designed: the run's friction coefficient
@@ -118,7 +117,7 @@ def verify_library(path, *, speeds: list[float] | None = None,
                        "eigenvalues_real": np.real(c.eigenvalues),
                        "eigenvalues_imag": np.imag(c.eigenvalues)}
     lib.verification = ver
-    write_library(path, lib, base_type=base.spec.base.type)
+    write_library(path, lib, base_type=parse_model_spec(data, path).base.type)
     return certs
 
 

@@ -320,6 +320,18 @@ def ramp_model(model_data: dict, slope: float, source=None):
     return build_model(parse_model_spec(data, source))
 
 
+def model_on_ground(model_data: dict, slope: float, source=None):
+    """The model of ``model_data`` on a ground of ``slope`` rad: the file's own model when that
+    is its ground (so the flows compiled and cached under its hash are shared), else
+    :func:`ramp_model`. Built once either way."""
+    from gaitopt.model import build_model, parse_model_spec
+
+    spec = parse_model_spec(model_data, source)
+    if abs(spec.ground_slope.rad - float(slope)) <= 1e-12:
+        return build_model(spec)
+    return ramp_model(model_data, slope, source)
+
+
 def turned_gait(model, gait, slope: float):
     """A copy of ``gait`` (designed for a ground of slope ``gait.slope``, usually flat) for a
     ground of ``slope`` rad: its foot-angle outputs (``<foot>.angle``, world-frame pitch in rad)

@@ -25,6 +25,9 @@ The NLP is built once; the target speed (m/s) and the ground slope (rad) are its
 
 from __future__ import annotations
 
+import hashlib
+import json
+
 import casadi as ca
 import numpy as np
 
@@ -601,6 +604,20 @@ class GaitNLP:
     def n_g(self) -> int:
         return self.constraints.size
 
+    @property
+    def layout_key(self) -> str:
+        """SHA-256 (hex) of the decision and constraint vectors' layouts: every variable block's
+        name and shape and every constraint block's name, size and grid place, in order. Two
+        NLPs with the same key have primal (``x``, ``lam_x``) and dual (``lam_g``) vectors whose
+        entries mean the same thing, so one's solution can warm-start the other."""
+        if getattr(self, "_layout_key", None) is None:
+            blocks = [[b.name, list(b.shape)] for b in self.layout.blocks.values()]
+            rows = [[n, int(e.shape[0]), list(w) if w else None] for n, e, w in
+                    zip(self.constraints.names, self.constraints.exprs, self.constraints.where)]
+            text = json.dumps({"x": blocks, "g": rows}, separators=(",", ":"))
+            self._layout_key = hashlib.sha256(text.encode()).hexdigest()
+        return self._layout_key
+
 
 def unpack_gait(nlp: GaitNLP, result) -> "Gait":
     """Build a :class:`~gaitopt.library.gait.Gait` from a solve result (numpy only)."""
@@ -648,4 +665,5 @@ def unpack_gait(nlp: GaitNLP, result) -> "Gait":
                 speed_target=float(result.params[0]), slope=float(result.params[1]), v_d=vd,
                 domains=doms, step_length=step, objective=result.objective,
                 status=result.status.name, ipopt_status=result.ipopt_status,
-                solve_stats=result.stats(), x=result.x, lam_x=result.lam_x, lam_g=result.lam_g)
+                solve_stats=result.stats(), x=result.x, lam_x=result.lam_x, lam_g=result.lam_g,
+                layout_key=nlp.layout_key)

@@ -64,10 +64,13 @@ class Gait:
     residuals: dict = field(default_factory=dict)
     accepted: bool = False
     reason: str = ""
-    # raw solution, kept in memory for warm starts (not part of the file format)
+    # the NLP's primal-dual solution, for warm starts: x and lam_x (n_x,) and lam_g (n_g,) in
+    # the order of the NLP whose GaitNLP.layout_key is layout_key (stored in the file's optional
+    # nlp_solution group, docs/library_format.md; None for interpolated gaits)
     x: np.ndarray | None = None
     lam_x: np.ndarray | None = None
     lam_g: np.ndarray | None = None
+    layout_key: str | None = None
 
     @property
     def step_duration(self) -> float:

@@ -5,8 +5,9 @@ Checkpointing: after a finished gait the run writes ``<output>.partial`` (same f
 growing file after each of the rabbit library's sub-second gaits cost 0.9 s of a 10 s run), and
 always when the run is interrupted (KeyboardInterrupt) or a solve raises: a killed process loses
 at most that interval's gaits. Started again with the same resolved config and model, the run
-reuses the gaits of the checkpoint instead of solving them again; the final file is written
-atomically and the checkpoint removed. A checkpoint of another config or model is set aside, not
+reuses the gaits of the checkpoint instead of solving them again and continues its chains from
+their stored NLP solutions (primal and dual), so that the library equals an uninterrupted run's
+bit for bit; the final file is written atomically and the checkpoint removed. A checkpoint of another config or model is set aside, not
 used.
 """
 
@@ -75,7 +76,7 @@ def generate_library(run_path, output, *, overrides: list[str] | None = None,
             if old.model_hash == model.hash and json.loads(old.config_json) == json.loads(
                     config_json):
                 done = [g for g in old.gaits if g.accepted]
-                if not _restore_warm_start(builder, done):
+                if not _restore_warm_start(builder, done, duals=True):
                     done = []   # written by a different NLP layout: not resumable
         except LibraryFormatError:
             done = []
@@ -144,10 +145,15 @@ def _seed_gaits(cfg, run_path: Path, model, builder: LibraryBuilder) -> list:
     return gaits
 
 
-def _restore_warm_start(builder: LibraryBuilder, gaits) -> bool:
-    """Rebuild the primal vector of checkpointed gaits so chains can continue from them (the
-    duals are not stored: those warm starts use the primal point only). False if a gait does not
-    fit the NLP's layout."""
+def _restore_warm_start(builder: LibraryBuilder, gaits, duals: bool = False) -> bool:
+    """Give stored gaits the warm start their chains continue from. ``duals`` (a resumed run:
+    the same config, model and so the same NLP): a gait whose file holds its NLP solution
+    (``nlp_solution``, written by this NLP layout: ``GaitNLP.layout_key``) keeps that
+    primal-dual point, so the resumed chain takes the steps the uninterrupted one would have
+    taken, bit for bit; otherwise (``library.seed_from``: another run's NLP, or a file without
+    the solution) the primal vector is rebuilt from the stored trajectories and the multipliers
+    are dropped: those warm starts use the primal point only. False if a gait does not fit the
+    NLP's layout."""
     nlp = builder.nlp
     for g in gaits:
         for plan, d in zip(nlp.problem.domains, g.domains):
@@ -155,6 +161,10 @@ def _restore_warm_start(builder: LibraryBuilder, gaits) -> bool:
                     d.alpha.shape != nlp.layout[f"d{plan.index}.alpha"].shape:
                 return False
     for g in gaits:
+        if (duals and g.layout_key == nlp.layout_key and g.x is not None
+                and g.x.size == nlp.n_x and g.lam_x is not None and g.lam_x.size == nlp.n_x
+                and g.lam_g is not None and g.lam_g.size == nlp.n_g):
+            continue
         values = {}
         for plan, d in zip(nlp.problem.domains, g.domains):
             tag = f"d{plan.index}"
@@ -169,4 +179,5 @@ def _restore_warm_start(builder: LibraryBuilder, gaits) -> bool:
             values["v_d"] = g.v_d
         g.x = nlp.pack(values)
         g.lam_x = g.lam_g = None
+        g.layout_key = nlp.layout_key
     return True

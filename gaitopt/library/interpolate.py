@@ -169,5 +169,5 @@ def interpolate(a: Gait, b: Gait, zeta: float, speed: float,
         out.reason = (f"interpolated between slopes {a.slope} and {b.slope} rad at {speed} m/s"
                       + "".join(f" ({g.reason} at {g.slope} rad)" for g in (a, b)
                                 if g.status == "INTERPOLATED"))
-    out.x = out.lam_x = out.lam_g = None
+    out.x = out.lam_x = out.lam_g = out.layout_key = None
     return out

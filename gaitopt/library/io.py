@@ -68,7 +68,7 @@ def _row_units(coordinates, spec_base_type):
     return ["m"] * n_pos + ["rad"] * (len(coordinates) - n_pos)
 
 
-def _write_gait(grp, g: Gait) -> None:
+def _write_gait(grp, g: Gait, nlp_solution: bool) -> None:
     a = grp.attrs
     a["speed_target_mps"] = g.speed_target
     a["slope_rad"] = g.slope
@@ -107,10 +107,42 @@ def _write_gait(grp, g: Gait) -> None:
             if val is not None:
                 ds = dg.create_dataset(name, data=np.asarray(val, dtype=np.float64))
                 ds.attrs["units"] = "row_units/s" if name == "dq_plus" else "N*s or N*m*s"
+    if (nlp_solution and g.x is not None and g.lam_x is not None and g.lam_g is not None
+            and g.layout_key):
+        ns = grp.create_group("nlp_solution")
+        ns.attrs["layout_key"] = g.layout_key
+        for name in ("x", "lam_x", "lam_g"):
+            ns.create_dataset(name, data=np.asarray(getattr(g, name), dtype=np.float64)
+                              .reshape(-1))
 
 
-def write_library(path, lib: LibraryFile, *, base_type: str = "floating") -> Path:
-    """Write ``lib`` to ``path`` atomically. Returns the path."""
+def _read_nlp_solution(grp, path) -> dict:
+    """The optional ``nlp_solution`` group of a gait: x, lam_x (n_x,), lam_g (n_g,) and the
+    layout key of the NLP they belong to; {} when the gait has none."""
+    if "nlp_solution" not in grp:
+        return {}
+    ns = grp["nlp_solution"]
+    out = {"layout_key": str(_attr(ns, "layout_key", path))}
+    for name in ("x", "lam_x", "lam_g"):
+        if name not in ns:
+            raise LibraryFormatError(path, f"{ns.name} has no dataset {name!r}")
+        v = np.asarray(ns[name][()], dtype=np.float64)
+        if v.ndim != 1:
+            raise LibraryFormatError(path, f"{ns.name}/{name} has shape {v.shape}, expected a "
+                                     "vector")
+        out[name] = v
+    if out["lam_x"].size != out["x"].size:
+        raise LibraryFormatError(path, f"{ns.name}: lam_x has {out['lam_x'].size} entries, x "
+                                 f"{out['x'].size}")
+    return out
+
+
+def write_library(path, lib: LibraryFile, *, base_type: str = "floating",
+                  nlp_solutions: bool | None = None) -> Path:
+    """Write ``lib`` to ``path`` atomically. Returns the path. ``nlp_solutions``: store each
+    solved gait's NLP primal-dual solution (the ``nlp_solution`` group, what a resumed run
+    continues from; about 32 kB per rabbit gait, 2.3x the file); default: in checkpoints
+    (``lib.complete`` false) only."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -133,8 +165,9 @@ def write_library(path, lib: LibraryFile, *, base_type: str = "floating") -> Pat
             f.create_dataset("model_yaml", data=lib.model_yaml, dtype=h5py.string_dtype())
             f.create_dataset("config_json", data=lib.config_json, dtype=h5py.string_dtype())
             gg = f.create_group("gaits")
+            solutions = (not lib.complete) if nlp_solutions is None else nlp_solutions
             for i, g in enumerate(lib.gaits):
-                _write_gait(gg.create_group(str(i)), g)
+                _write_gait(gg.create_group(str(i)), g, solutions)
             fg = f.create_group("failures")
             for i, fl in enumerate(lib.failures):
                 grp = fg.create_group(str(i))
@@ -205,7 +238,8 @@ def _read_gait(grp, path, model_name, model_hash, coords) -> Gait:
              solve_stats={k: (v.item() if hasattr(v, "item") else v)
                           for k, v in grp["solve_stats"].attrs.items()},
              residuals={k: float(v) for k, v in grp["residuals"].attrs.items()},
-             accepted=bool(a["accepted"]), reason=str(_attr(grp, "reason", path)))
+             accepted=bool(a["accepted"]), reason=str(_attr(grp, "reason", path)),
+             **_read_nlp_solution(grp, path))
     return g
 
 

@@ -211,6 +211,71 @@ def test_interrupted_run_leaves_every_finished_gait_in_its_checkpoint(tmp_path, 
     assert all(g.accepted for g in res.sweep.gaits)
 
 
+def test_nlp_solutions_round_trip_and_a_malformed_one_is_refused(small_library, tmp_path):
+    """A checkpoint stores each solved gait's primal-dual NLP solution with its layout key, bit
+    for bit; a finished library does not; a solution whose vectors do not fit is refused."""
+    lib = read_library(small_library.path)
+    with h5py.File(small_library.path) as f:
+        assert all("nlp_solution" not in f["gaits"][k] for k in f["gaits"])
+    lib.gaits = small_library.sweep.gaits          # in memory: with x, lam_x, lam_g
+    lib.complete = False
+    part = tmp_path / "part.h5"
+    write_library(part, lib)
+    back = read_library(part, allow_partial=True)
+    for a, b in zip(back.gaits, small_library.sweep.gaits):
+        assert a.layout_key == b.layout_key and len(a.layout_key) == 64
+        for name in ("x", "lam_x", "lam_g"):
+            assert getattr(a, name).dtype == np.float64
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    with h5py.File(part, "r+") as f:
+        ns = f["gaits"]["0"]["nlp_solution"]
+        del ns["lam_x"]
+        ns.create_dataset("lam_x", data=np.zeros(3))
+    with pytest.raises(LibraryFormatError, match="lam_x has 3 entries"):
+        read_library(part, allow_partial=True)
+
+
+def test_a_resumed_run_equals_the_uninterrupted_one_bit_for_bit(small_library, tmp_path):
+    """Interrupted after two gaits, the run resumes from its checkpoint's primal-dual solutions:
+    the last gait is solved from the same start with the same IPOPT instance as in the
+    uninterrupted run, so every array, the objective and the iterations are identical. A stored
+    solution of another NLP layout is not used: its gait falls back to its primal point."""
+    from gaitopt.library.generate import _restore_warm_start
+
+    out = tmp_path / "resumed.h5"
+
+    def stop_after_two(event):
+        if event.kind == "gait" and event.done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        generate_library(RUN, out, progress=stop_after_two, checkpoint_every_s=1e9)
+    part = read_library(checkpoint_path(out), allow_partial=True)
+    assert len(part.gaits) == 2 and all(g.lam_g is not None for g in part.gaits)
+    res = generate_library(RUN, out)
+    assert res.resumed == 2
+    ref = {g.speed_target: g for g in small_library.sweep.gaits}
+    for g in read_library(out).gaits:
+        r = ref[g.speed_target]
+        assert g.objective == r.objective
+        assert g.solve_stats["iterations"] == r.solve_stats["iterations"]
+        for dg, dr in zip(g.domains, r.domains):
+            for name in ("t", "q", "dq", "ddq", "u", "lam", "alpha", "beta"):
+                assert np.array_equal(getattr(dg, name), getattr(dr, name)), name
+    with h5py.File(out) as f:          # the finished file does not keep the solutions
+        assert all("nlp_solution" not in f["gaits"][k] for k in f["gaits"])
+
+    cfg = load_run_config(RUN)
+    builder = LibraryBuilder(load_model(cfg.model_path(RUN)), cfg)
+    kept, stale = part.gaits
+    x_stored = stale.x.copy()
+    stale.layout_key = "0" * 64
+    assert _restore_warm_start(builder, [kept, stale], duals=True)
+    assert kept.lam_x is not None and kept.layout_key == builder.nlp.layout_key
+    assert stale.lam_x is None and stale.lam_g is None
+    assert np.allclose(stale.x, x_stored, rtol=0, atol=1e-9)   # rebuilt from the trajectories
+
+
 def test_cli_generate_show_plot_export(small_library, tmp_path, capsys):
     assert main(["library", "show", str(small_library.path)]) == 0
     out = capsys.readouterr().out

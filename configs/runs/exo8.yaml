@@ -45,7 +45,17 @@ solver:
   # gait whose re-integration misses by 2.2 %; IPOPT's gradient-based scaling on the unmerged
   # expressions converges. With METIS' order it takes 137 iterations, 3.3-3.5 s; with MUMPS' own
   # (AMF) 173 iterations, 13.6 s, 8.7 s of it in 37 factorisations of up to 0.5 s each while
-  # IPOPT regularises the Hessian by 1e5-1e12 (the same gaits, costs to 1e-7).
+  # IPOPT regularises the Hessian by 1e5-1e12 (the same gaits, costs to 1e-7). The path is
+  # chaotic: from 8 rounding-level perturbations of the initial guess (1e-13, relative) 2 are
+  # accepted, at two optima (benchmarks/bench_seed_robustness.py; README).
   nlp_scaling: gradient-based
   pivot_order: metis
   cse: false
+  # Warm steps start at a barrier of 1e-9 with bound pushes of 1e-6: at IPOPT's 1e-4 and 1e-3
+  # the start is pushed off the neighbour's solution (a tight, ill-conditioned NLP: even a gait's
+  # own primal-dual solution took 16-32 iterations, and 1 of 6 rounding-level perturbations of it
+  # stopped at warm_max_iter); so they take 4-7 iterations, 0.10-0.16 s, instead of 14-32 and
+  # 0.41-0.91 s, the same gaits (q to 2e-6, costs to 7e-8 relative); 0.8-1.2 m/s in 8.7 s
+  # instead of 16.6 s (two restarts at 0.8 m/s).
+  mu_init_warm: 1.0e-9
+  warm_bound_push: 1.0e-6

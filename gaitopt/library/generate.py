@@ -7,8 +7,8 @@ always when the run is interrupted (KeyboardInterrupt) or a solve raises: a kill
 at most that interval's gaits. Started again with the same resolved config and model, the run
 reuses the gaits of the checkpoint instead of solving them again and continues its chains from
 their stored NLP solutions (primal and dual), so that the library equals an uninterrupted run's
-bit for bit; the final file is written atomically and the checkpoint removed. A checkpoint of another config or model is set aside, not
-used.
+bit for bit; the final file is written atomically and the checkpoint removed. A checkpoint of
+another config or model is set aside, not used.
 """
 
 from __future__ import annotations

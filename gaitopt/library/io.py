@@ -137,12 +137,11 @@ def _read_nlp_solution(grp, path) -> dict:
     return out
 
 
-def write_library(path, lib: LibraryFile, *, base_type: str = "floating",
-                  nlp_solutions: bool | None = None) -> Path:
-    """Write ``lib`` to ``path`` atomically. Returns the path. ``nlp_solutions``: store each
-    solved gait's NLP primal-dual solution (the ``nlp_solution`` group, what a resumed run
-    continues from; about 32 kB per rabbit gait, 2.3x the file); default: in checkpoints
-    (``lib.complete`` false) only."""
+def write_library(path, lib: LibraryFile, *, base_type: str = "floating") -> Path:
+    """Write ``lib`` to ``path`` atomically. Returns the path. A checkpoint (``lib.complete``
+    false) also stores each solved gait's NLP primal-dual solution (the ``nlp_solution`` group,
+    what a resumed run continues from); a finished library does not (about 32 kB per rabbit
+    gait: 2.3x the file)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -165,9 +164,8 @@ def write_library(path, lib: LibraryFile, *, base_type: str = "floating",
             f.create_dataset("model_yaml", data=lib.model_yaml, dtype=h5py.string_dtype())
             f.create_dataset("config_json", data=lib.config_json, dtype=h5py.string_dtype())
             gg = f.create_group("gaits")
-            solutions = (not lib.complete) if nlp_solutions is None else nlp_solutions
             for i, g in enumerate(lib.gaits):
-                _write_gait(gg.create_group(str(i)), g, solutions)
+                _write_gait(gg.create_group(str(i)), g, nlp_solution=not lib.complete)
             fg = f.create_group("failures")
             for i, fl in enumerate(lib.failures):
                 grp = fg.create_group(str(i))

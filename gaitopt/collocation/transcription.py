@@ -25,6 +25,7 @@ The NLP is built once; the target speed (m/s) and the ground slope (rad) are its
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 
@@ -604,19 +605,17 @@ class GaitNLP:
     def n_g(self) -> int:
         return self.constraints.size
 
-    @property
+    @functools.cached_property
     def layout_key(self) -> str:
         """SHA-256 (hex) of the decision and constraint vectors' layouts: every variable block's
         name and shape and every constraint block's name, size and grid place, in order. Two
         NLPs with the same key have primal (``x``, ``lam_x``) and dual (``lam_g``) vectors whose
         entries mean the same thing, so one's solution can warm-start the other."""
-        if getattr(self, "_layout_key", None) is None:
-            blocks = [[b.name, list(b.shape)] for b in self.layout.blocks.values()]
-            rows = [[n, int(e.shape[0]), list(w) if w else None] for n, e, w in
-                    zip(self.constraints.names, self.constraints.exprs, self.constraints.where)]
-            text = json.dumps({"x": blocks, "g": rows}, separators=(",", ":"))
-            self._layout_key = hashlib.sha256(text.encode()).hexdigest()
-        return self._layout_key
+        blocks = [[b.name, list(b.shape)] for b in self.layout.blocks.values()]
+        rows = [[n, int(e.shape[0]), list(w) if w else None] for n, e, w in
+                zip(self.constraints.names, self.constraints.exprs, self.constraints.where)]
+        text = json.dumps({"x": blocks, "g": rows}, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
 
 
 def unpack_gait(nlp: GaitNLP, result) -> "Gait":

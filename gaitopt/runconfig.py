@@ -105,9 +105,12 @@ class Gait(_Strict):
         False, description="also keep the sole points a flat-foot contact holds through the "
         "foot's angle (the toe when the heel is the contact point) at height >= 0 at every "
         "node. Redundant in continuous time (the angle constraint acts at acceleration level); "
-        "in the discrete problem it bounds the sole's collocation drift. exo8 needs it (without "
-        "it the seed converges to a gait whose re-integration misses by 2.2 %); exo_flatfoot "
-        "does not converge with it (500 iterations)")
+        "in the discrete problem it bounds the sole's collocation drift, which exists only when "
+        "the contact's point and angle are nonlinear in q. When they are base coordinates (exo8, "
+        "exo_flatfoot: the base at the stance heel) the collocation holds them exactly and these "
+        "rows repeat others at every node: active together, they break LICQ and make IPOPT's "
+        "path depend on rounding (exo8's seed: 2 of 8 rounding-level perturbations of its guess "
+        "accepted with them, 8 of 8 without; exo_flatfoot does not converge with them)")
     output_gain: float = Field(10.0, gt=0, description="epsilon of the output dynamics imposed "
                                "at every node, d2y2 + 2 eps dy2 + eps^2 y2 = 0 (eq. (24) with "
                                "k_d = 2 eps, 2 k_p = eps^2), 1/s")

@@ -10,13 +10,19 @@ gait:
   bezier_degree: 4
   hip_point: hip
   outputs: {positions: [theta_a, theta_k, theta_h, theta_sk, theta_sa]}
+  # the initial guess splits the step as the gaits do (0.59 / 0.025 / 0.38 at 1.0 m/s): the seed
+  # takes 52 iterations instead of 84 from a 0.15 / 0.55 / 0.30 split (which reaches another
+  # optimum, cost 896.0 against 900.5)
   domains:
-    heel_contact: {n_intervals: 6, time_fraction: 0.15}
+    heel_contact: {n_intervals: 6, time_fraction: 0.6}
     flat_foot:
       n_intervals: 12
-      time_fraction: 0.55
+      time_fraction: 0.03
       outputs: {positions: [theta_k, theta_h, theta_sk, theta_sa], velocity: true}
-    toe_contact: {n_intervals: 8, time_fraction: 0.30}
+    # at most 0.25 s on toe (intervals of at most 31 ms): it excludes a toe-walking optimum (0.47 s
+    # on toe, cost 926.7) whose 8 intervals the re-integration misses by 13 %, which the seed
+    # reached from an earlier initial guess; inactive at the gaits (0.15 s on toe)
+    toe_contact: {n_intervals: 8, time_fraction: 0.37, duration_s: {min: 0.01, max: 0.25}}
   human_torque: zero
   cost: torque_squared
   step_duration_s: {min: 0.4, max: 1.0}
@@ -26,9 +32,6 @@ gait:
   friction_coefficient: 0.8
   min_normal_force_N: 20.0
   zmp_margin_m: 0.01
-  # the flat-foot domain keeps the stance toe (held through the foot angle) at height >= 0 at
-  # every node: without it the seed converges to a gait whose re-integration misses by 2.2 %
-  held_sole_heights: true
 transcription:
   method: hermite_simpson
 library:
@@ -40,17 +43,19 @@ checks:
   # of its state component's range.
   dynamics_tol: 1.0e-2
 solver:
-  # The seed solve is sensitive to IPOPT's path (rounding included): with gaitopt's defaults (no
-  # row scaling, METIS order, merged subexpressions) it stops at 500 iterations or converges to a
-  # gait whose re-integration misses by 2.2 %; IPOPT's gradient-based scaling on the unmerged
-  # expressions converges. With METIS' order it takes 137 iterations, 3.3-3.5 s; with MUMPS' own
-  # (AMF) 173 iterations, 13.6 s, 8.7 s of it in 37 factorisations of up to 0.5 s each while
-  # IPOPT regularises the Hessian by 1e5-1e12 (the same gaits, costs to 1e-7). The path is
-  # chaotic: from 8 rounding-level perturbations of the initial guess (1e-13, relative) 2 are
-  # accepted, at two optima (benchmarks/bench_seed_robustness.py; README).
+  # The seed solve (from the initial guess, 1.0 m/s): 64 iterations, 1.3 s, and the same gait
+  # from every rounding-level perturbation of the guess (benchmarks/bench_seed_robustness.py).
+  # It needs IPOPT's gradient-based scaling: without it the seed converges to a gait whose
+  # re-integration misses by 3 %. IPOPT lowers its barrier sooner and further (the rabbit's
+  # barrier_tol_factor and mu_linear_decrease_factor): 64 iterations instead of 86; METIS' order
+  # and merged subexpressions: 1.3 s instead of 1.5-1.6 s. Until the transcription dropped the
+  # rows that repeated others (LICQ; tests/integration/test_transcription.py) the path was chaotic
+  # (2 of 8 perturbations accepted, at two optima) and took 137-153 iterations, 3.5-4.5 s.
   nlp_scaling: gradient-based
+  barrier_tol_factor: 1000.0
+  mu_linear_decrease_factor: 0.05
   pivot_order: metis
-  cse: false
+  cse: true
   # Warm steps start at a barrier of 1e-9 with bound pushes of 1e-6: at IPOPT's 1e-4 and 1e-3
   # the start is pushed off the neighbour's solution (a tight, ill-conditioned NLP: even a gait's
   # own primal-dual solution took 16-32 iterations, and 1 of 6 rounding-level perturbations of it

@@ -20,7 +20,8 @@ gait:
       time_fraction: 0.55
       duration_s: {min: 0.1, max: 0.6}
       outputs: {positions: [theta_k, theta_h, theta_sk, theta_sa], velocity: true}
-    toe_contact: {n_intervals: 8, time_fraction: 0.30}
+    # at most 0.25 s on toe, as in exo8.yaml (inactive at the gaits)
+    toe_contact: {n_intervals: 8, time_fraction: 0.30, duration_s: {min: 0.01, max: 0.25}}
   human_torque: zero
   cost: torque_squared
   step_duration_s: {min: 0.4, max: 1.0}
@@ -32,9 +33,6 @@ gait:
   output_gain: 20.0
   min_normal_force_N: 20.0
   zmp_margin_m: 0.01
-  # the flat-foot domain keeps the stance toe (held through the foot angle) at height >= 0 at
-  # every node (see exo8.yaml)
-  held_sole_heights: true
 transcription:
   method: hermite_simpson
 library:

@@ -16,7 +16,8 @@ gait:
       n_intervals: 12
       time_fraction: 0.55
       outputs: {positions: [theta_k, theta_h, theta_sk, theta_sa], velocity: true}
-    toe_contact: {n_intervals: 8, time_fraction: 0.30}
+    # at most 0.25 s on toe, as in exo8.yaml (inactive at the gaits)
+    toe_contact: {n_intervals: 8, time_fraction: 0.30, duration_s: {min: 0.01, max: 0.25}}
   human_torque: zero
   cost: torque_squared
   step_duration_s: {min: 0.4, max: 1.0}
@@ -28,9 +29,6 @@ gait:
   output_gain: 20.0
   min_normal_force_N: 20.0
   zmp_margin_m: 0.01
-  # the flat-foot domain keeps the stance toe (held through the foot angle) at height >= 0 at
-  # every node: without it the seed converges to a gait whose re-integration misses by 2.2 %
-  held_sole_heights: true
 transcription:
   method: hermite_simpson
 library:

@@ -29,23 +29,28 @@ def _standing_hip_height(model, hip_point: str) -> float:
 class _IK:
     """min w_h |hip - hip*|^2 + w_s |swing - swing*|^2 + w_r |q - q_ref|^2 s.t. contact rows."""
 
-    def __init__(self, model, contact, hip_point, swing_point, foot_link=None):
+    def __init__(self, model, contact, hip_point, swing_point, foot_link=None,
+                 swing_foot_link=None):
         q = ca.SX.sym("q", model.n_q)
         foot_angle = model.kin.frames[foot_link].angle if foot_link else ca.SX(0)
+        swing_angle = (model.kin.frames[swing_foot_link].angle if swing_foot_link
+                       else ca.SX(0))
         kin = ca.Function("kin", [model.q], [model.kin.points[hip_point],
-                                            model.kin.points[swing_point], foot_angle])
-        hip, sw, phi = kin(q)
-        par = ca.SX.sym("par", 4 + model.n_q + contact.n_c + 2)
+                                            model.kin.points[swing_point], foot_angle,
+                                            swing_angle])
+        hip, sw, phi, phi_sw = kin(q)
+        par = ca.SX.sym("par", 4 + model.n_q + contact.n_c + 3)
         hip_t, sw_t, q_ref = par[0:2], par[2:4], par[4:4 + model.n_q]
         a_t = par[4 + model.n_q:4 + model.n_q + contact.n_c]
-        phi_t, w_phi = par[-2], par[-1]
+        phi_t, w_phi, slope = par[-3], par[-2], par[-1]
         nb = len(model.spec.base.coordinates)
         w = np.ones(model.n_q) * 0.05
         w[:nb] = 0.0 if model.spec.base.type == "floating" else 0.05
         if model.spec.base.type == "floating":
             w[2] = 0.05
         f = (50 * ca.sumsqr(hip - hip_t) + 20 * ca.sumsqr(sw - sw_t)
-             + ca.sumsqr(ca.DM(np.sqrt(w)) * (q - q_ref)) + w_phi * (phi - phi_t) ** 2)
+             + ca.sumsqr(ca.DM(np.sqrt(w)) * (q - q_ref)) + w_phi * (phi - phi_t) ** 2
+             + (20.0 * (phi_sw - slope) ** 2 if swing_foot_link else 0))
         g = ca.Function("a", [model.q], [contact._a])(q) - a_t
         lo, hi = np.full(model.n_q, -10.0), np.full(model.n_q, 10.0)
         lo[nb:], hi[nb:] = model.joint_limits[:, 0], model.joint_limits[:, 1]
@@ -54,8 +59,9 @@ class _IK:
                                 {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                                  "ipopt.max_iter": 200, "ipopt.tol": 1e-10})
 
-    def __call__(self, hip_t, sw_t, q_ref, a_t, phi_t=0.0, w_phi=0.0):
-        sol = self.solver(x0=q_ref, p=np.concatenate([hip_t, sw_t, q_ref, a_t, [phi_t, w_phi]]),
+    def __call__(self, hip_t, sw_t, q_ref, a_t, phi_t=0.0, w_phi=0.0, slope=0.0):
+        sol = self.solver(x0=q_ref, p=np.concatenate([hip_t, sw_t, q_ref, a_t,
+                                                      [phi_t, w_phi, slope]]),
                           lbx=self.lbx, ubx=self.ubx, lbg=0, ubg=0)
         return np.asarray(sol["x"]).reshape(-1)
 
@@ -83,6 +89,13 @@ def seed_guess(nlp, speed: float, slope: float, n_keys: int = 6) -> np.ndarray:
     shift = np.zeros(2)        # origin of the current domain's frame, in the step frame
     q_ref = np.zeros(m.n_q)
     values: dict[str, np.ndarray] = {}
+    # a swing foot that strikes with its heel (a point of a link that carries a sole: two points
+    # or more) is kept parallel to the ground; left free, its toe hangs below the ground
+    owner = m.spec.point_owner()
+    strike = prob.domains[-1].domain.reset.impact
+    heel_strike = strike is not None and m.contacts[strike].angle_link is None
+    swing_foot = (owner[swing] if heel_strike and list(owner.values()).count(owner[swing]) >= 2
+                  else None)
     fractions = np.array([p.time_fraction for p in prob.domains])
     fractions = fractions / fractions.sum()
     for plan, grid in zip(prob.domains, nlp.grids):
@@ -90,10 +103,11 @@ def seed_guess(nlp, speed: float, slope: float, n_keys: int = 6) -> np.ndarray:
         c = d.contact
         Td = T * fractions[plan.index]
         foot = _stance_foot(m, c)
-        ik = _IK(m, c, gait.hip_point, swing, foot)
+        ik = _IK(m, c, gait.hip_point, swing, foot, swing_foot)
         keys = np.linspace(0.0, 1.0, n_keys)
-        # a foot rolls heel -> flat -> toe: toe up before it is flat, heel up after
-        roll = {"heel": (0.25, 0.0), "toe": (0.0, 0.45)}.get(c.kind, (0.0, 0.0))
+        # a foot rolls heel -> flat -> toe: toe up (the sole's angle above the slope) before
+        # it is flat, heel up (below it) after
+        roll = {"heel": (0.25, 0.0), "toe": (0.0, -0.45)}.get(c.kind, (0.0, 0.0))
         postures = []
         for s_dom in keys:
             s = (t0 + s_dom * Td) / T                  # step phase
@@ -101,7 +115,7 @@ def seed_guess(nlp, speed: float, slope: float, n_keys: int = 6) -> np.ndarray:
             sw = (-L + 2 * L * s) * tvec + 4 * clearance * s * (1 - s) * nvec
             a_t = _contact_targets(m, c, slope)
             phi_t = slope + roll[0] + (roll[1] - roll[0]) * s_dom
-            q = ik(hip - shift, sw - shift, q_ref, a_t, phi_t, 200.0 if foot else 0.0)
+            q = ik(hip - shift, sw - shift, q_ref, a_t, phi_t, 200.0 if foot else 0.0, slope)
             postures.append(q)
             q_ref = q
         postures = np.array(postures).T              # (n_q, n_keys)

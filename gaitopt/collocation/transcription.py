@@ -268,6 +268,16 @@ class GaitNLP:
             dtheta = outs.dtheta
             ddtheta = outs.ddtheta
             heights = {p: point_fn(p) for p in plan.free_points}
+            # points the previous domain's contact held, when no impact or relabelling lies
+            # between (a change of frame to a point on the ground keeps heights): at this
+            # domain's first node they are on the ground through the continuity rows, so a
+            # height row there would be an active duplicate of them, which breaks LICQ
+            prev = prob.domains[plan.index - 1].domain
+            pr = prev.reset
+            entry_held = (set(prev.contact.constrained_points)
+                          if len(prob.domains) > 1 and pr.impact is None and not pr.relabel
+                          and (pr.reframe is None or pr.reframe in prev.contact.ground_points)
+                          else set())
             ddy2 = outs.ddy2
             eps = gait.output_gain
             kd, kp2 = 2.0 * eps, eps**2
@@ -319,13 +329,19 @@ class GaitNLP:
                 if c.angle_link is not None:
                     Mz = lam[c.row_names.index(f"{c.angle_link}.angle")]
                     d_lo, d_hi = self._foot_extent(plan)
-                    G.add(f"{tag}.zmp[{k}]", ca.vertcat(Mz - d_lo * Fn, d_hi * Fn - Mz),
-                          lb=0.0, ub=np.inf, where=at)
+                    G.add(f"{tag}.zmp_heel[{k}]", Mz - d_lo * Fn, lb=0.0, ub=np.inf, where=at)
+                    if not (k == K - 1 and d.guard.kind == "cop_reaches"):
+                        # (at the guard node the guard puts the COP at the toe: this row would
+                        # repeat it, an active duplicate that breaks LICQ)
+                        G.add(f"{tag}.zmp_toe[{k}]", d_hi * Fn - Mz, lb=0.0, ub=np.inf,
+                              where=at)
                 floor_lo, floor_hi = gait.swing_floor_window
                 in_window = floor_lo <= grid.tau[k] <= floor_hi
                 for pname, pf in heights.items():
                     if k == K - 1 and pname == d.guard.point:
                         continue  # the guard sets it to zero
+                    if k == 0 and pname in entry_held:
+                        continue  # on the ground by continuity with the previous domain
                     lb = (gait.swing_floor_m if in_window and pname in prob.swing_foot_points
                           else 0.0)
                     G.add(f"{tag}.height_{pname}[{k}]", ca.dot(nvec, pf(qk)), lb=lb,
@@ -400,6 +416,13 @@ class GaitNLP:
                 self._check_held(prob.domains[i], prob.domains[j])
                 rows = np.setdiff1d(rows, n + red["E"])
             G.add(f"d{i}.reset_continuity", (starts[j] - ends[i])[rows.tolist()])
+            if nd > 1 and not impacts[i] and not prob.domains[i].domain.reset.relabel:
+                # the next domain's first node is this one's last (up to a change of frame): its
+                # state bounds there repeat those of the last node, active together (LICQ)
+                for name in ("q", "dq", "z", "dz"):
+                    if f"d{j}.{name}" in lay:
+                        blk = lay[f"d{j}.{name}"]
+                        blk.lb[:, 0], blk.ub[:, 0] = -np.inf, np.inf
         # (j) speed, step length and duration, clearance; (k) retraction
         step = ca.dot(_ground_frame(0.0)[0], shift)
         G.add("speed", step - v_target * total_T)

@@ -108,3 +108,71 @@ def test_merged_subexpressions_change_no_value(nlp, rng):
         for a, b in zip(fp(x, p), fm(x, p)):
             a, b = np.asarray(a).ravel(), np.asarray(b).ravel()
             assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(a).max()))
+
+
+def test_exo8_active_constraints_are_independent_at_its_shipped_gait():
+    """LICQ at exo8's shipped 1.0 m/s gait: the rows IPOPT sees as active — every equality, the
+    inequality rows and bounds within 1e-6 of a bound — have linearly independent gradients
+    (the row-normalised Jacobian's smallest singular value well above rounding). Rows that
+    repeat others make the multipliers non-unique and IPOPT's path depend on rounding: exo8
+    once had 29 — the toe heights of gait.held_sole_heights (which its flat foot's base
+    coordinates already fix), the COP's toe-side row at the guard that puts the COP at the toe,
+    the lifted heel's height at the toe domain's first node and the state bounds of that node
+    (copies of the flat foot's last) — and its seed reached 2 of 8 rounding-level perturbations
+    of its guess, at two optima; now 8 of 8 at one. (rabbit and exo_flatfoot keep one and two
+    such rows: the height of the relabelled swing foot at the first node, fixed by the reset;
+    their seeds are robust: benchmarks/bench_seed_robustness.py.)"""
+    from gaitopt.library.generate import _restore_warm_start
+    from gaitopt.library.io import read_library
+    from gaitopt.library.sweep import LibraryBuilder
+
+    run, speed = "exo8", 1.0
+    path = ROOT / "configs" / "runs" / f"{run}.yaml"
+    cfg = load_run_config(path, [])
+    model = load_model(cfg.model_path(path))
+    builder = LibraryBuilder(model, cfg)
+    nlp = builder.nlp
+    lib = read_library(ROOT / "gait_library" / f"{run}.h5")
+    gait = next(g for g in lib.gaits if abs(g.speed_target - speed) < 1e-9)
+    assert _restore_warm_start(builder, [gait])
+    x = gait.x
+    X, G = nlp.layout.vector(), nlp.constraints.vector()
+    jac = ca.Function("active_rows", [X, nlp.p], [ca.jacobian(G, X), G])
+    J, g = jac(x, [speed, model.slope])
+    J, g = np.asarray(J.full()), np.asarray(g.full()).ravel()
+    lb, ub = nlp.constraints.lower(), nlp.constraints.upper()
+    xl, xu = nlp.layout.lower(), nlp.layout.upper()
+    active = (np.abs(g - lb) < 1e-6) | (np.abs(g - ub) < 1e-6)
+    at_bound = (np.abs(x - xl) < 1e-6) | (np.abs(x - xu) < 1e-6)
+    A = np.vstack([J[active], np.eye(nlp.n_x)[at_bound]])
+    A /= np.linalg.norm(A, axis=1, keepdims=True)
+    assert A.shape[0] <= nlp.n_x
+    s = np.linalg.svd(A, compute_uv=False)
+    assert s[-1] > 1e-10, (run, int((s < 1e-10).sum()), s[-3:])
+
+
+def test_exo8_seed_guess_keeps_the_feet_above_the_ground():
+    """The initial guess of a heel-flat-toe step: on toe the stance foot pitches heel up (the
+    sole's angle falls below the slope; it once rose, putting the heel 9 cm below the ground)
+    and the heel-struck swing foot is kept parallel to the ground (left free, its toe hung
+    12 cm below the ground at the clearance node)."""
+    from gaitopt.collocation.seed import seed_guess
+    from gaitopt.library.sweep import LibraryBuilder
+
+    path = ROOT / "configs" / "runs" / "exo8.yaml"
+    cfg = load_run_config(path, [])
+    model = load_model(cfg.model_path(path))
+    nlp = LibraryBuilder(model, cfg).nlp
+    vals = nlp.layout.unpack(seed_guess(nlp, 1.0, model.slope))
+    nvec = np.array([-np.sin(model.slope), np.cos(model.slope)])
+
+    def height(point, q):
+        return float(nvec @ np.asarray(call(model.point_position(point), q)).ravel())
+
+    heel, flat, toe = nlp.problem.domains
+    Q = vals[f"d{toe.index}.q"]
+    rise = [height("stance_heel", Q[:, k]) for k in range(Q.shape[1])]
+    assert min(rise) > -1e-9 and rise[-1] > 0.05
+    Q = vals[f"d{flat.index}.q"]
+    mid = nlp.grids[flat.index].mid_node()
+    assert height("swing_toe", Q[:, mid]) > 0.0

@@ -109,8 +109,9 @@ class Gait(_Strict):
         "the contact's point and angle are nonlinear in q. When they are base coordinates (exo8, "
         "exo_flatfoot: the base at the stance heel) the collocation holds them exactly and these "
         "rows repeat others at every node: active together, they break LICQ and make IPOPT's "
-        "path depend on rounding (exo8's seed: 2 of 8 rounding-level perturbations of its guess "
-        "accepted with them, 8 of 8 without; exo_flatfoot does not converge with them)")
+        "path depend on rounding (exo8's seed at its run's settings: with them 5 of 8 "
+        "rounding-level perturbations of its guess accepted, in 84-228 iterations, the rest "
+        "stopped at 300; without them 8 of 8 in 52; exo_flatfoot does not converge with them)")
     output_gain: float = Field(10.0, gt=0, description="epsilon of the output dynamics imposed "
                                "at every node, d2y2 + 2 eps dy2 + eps^2 y2 = 0 (eq. (24) with "
                                "k_d = 2 eps, 2 k_p = eps^2), 1/s")

@@ -1,6 +1,7 @@
 # exo8 with a closed-loop certificate: the gaits of exo8.yaml re-solved with 5 % of the friction
 # coefficient in reserve (|F_t| <= 0.95 mu F_n at every node) and output dynamics of gain 20 1/s,
-# seeded from the shipped exo8 library (a cold seed with the reserve stops at 500 iterations).
+# seeded from the shipped exo8 library (48 iterations; a cold seed, library.seed_from=null, reaches
+# the same gaits in 83).
 # The exo8.yaml gaits ride on the friction cone, so the Poincare map's perturbed steps leave it;
 # these are certified by `gaitopt verify` at their own gain (eps = 20). Generate exo8.yaml first.
 format: gaitopt-run/1
@@ -41,11 +42,9 @@ checks:
   # of its state component's range.
   dynamics_tol: 1.0e-2
 solver:
-  # The seed solve is sensitive to IPOPT's path (rounding included): with gaitopt's defaults (no
-  # row scaling, METIS order, merged subexpressions) it stops at 500 iterations or converges to a
-  # gait whose re-integration misses by 2.2 %; IPOPT's gradient-based scaling on the unmerged
-  # expressions converges. METIS' order (as exo8's): library 6.3 s instead of 10.5 s with MUMPS'
-  # own, the same gaits to 3e-7.
+  # as exo8.yaml: IPOPT's gradient-based scaling (the seeded solve: 48 iterations, 1.1 s) and
+  # METIS' order; before the transcription dropped its duplicate rows (LICQ) the seeded solve
+  # took 82 iterations and a cold one stopped at 500.
   nlp_scaling: gradient-based
   pivot_order: metis
   cse: false

@@ -346,7 +346,7 @@ def test_other_transcription_and_cost_solve_and_pass_the_checks(tmp_path, overri
 def test_exo8_seed_gait_solves_and_passes_the_check(tmp_path):
     """The shipped exo8 run (three domains) from its initial guess: a changed constraint set
     once made it converge to a gait whose re-integration missed by 2.2 %, unnoticed because the
-    shipped library file was older. ~30 s."""
+    shipped library file was older. ~5 s."""
     run = ROOT / "configs" / "runs" / "exo8.yaml"
     res = generate_library(run, tmp_path / "exo8.h5", overrides=["library.speeds_mps=[1.0]"])
     assert not res.sweep.failures, res.sweep.failures

@@ -356,6 +356,33 @@ def test_exo8_seed_gait_solves_and_passes_the_check(tmp_path):
     assert [d.name for d in g.domains] == ["heel_contact", "flat_foot", "toe_contact"]
 
 
+def test_exo8_seed_reaches_one_gait_from_rounding_perturbations(monkeypatch):
+    """exo8's seed from its initial guess and from the guess multiplied entry by entry by
+    1 + 1e-13 z (z seeded standard normal: the size of what another numpy build, BLAS kernel or
+    CPU changes): every solve accepted, at one objective, in about as many iterations. Before
+    the transcription dropped its duplicate active rows (LICQ) rounding decided whether the
+    seed converged and to which of two gaits (2 of 8 samples accepted)."""
+    import gaitopt.library.sweep as sweep
+
+    run = ROOT / "configs" / "runs" / "exo8.yaml"
+    cfg = load_run_config(run, [])
+    model = load_model(cfg.model_path(run))
+    builder = LibraryBuilder(model, cfg)
+    guess = sweep.seed_guess
+    rng = np.random.default_rng(20261217)
+    out = []
+    for k in range(3):
+        z = rng.standard_normal(1 << 16)
+        monkeypatch.setattr(sweep, "seed_guess", lambda nlp, v, s, _k=k, _z=z: (
+            guess(nlp, v, s) * (1.0 + (1e-13 if _k else 0.0) * _z[:nlp.n_x])))
+        g = builder.solve(1.0, model.slope)
+        assert g.accepted, (k, g.reason)
+        out.append((g.objective, g.solve_stats["iterations"]))
+    costs, its = zip(*out)
+    assert max(costs) - min(costs) < 1e-8 * costs[0], costs
+    assert max(its) - min(its) <= 3, its
+
+
 def test_seed_stages_bring_a_seed_inside_tightened_bounds(small_library, tmp_path):
     """library.seed_stages: a run whose minimum step duration the seed_from gait violates
     (its 0.5 m/s gait lasts T; the run asks for T + 0.1 s at least) reaches the run's bounds

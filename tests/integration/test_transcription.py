@@ -114,14 +114,15 @@ def test_exo8_active_constraints_are_independent_at_its_shipped_gait():
     """LICQ at exo8's shipped 1.0 m/s gait: the rows IPOPT sees as active — every equality, the
     inequality rows and bounds within 1e-6 of a bound — have linearly independent gradients
     (the row-normalised Jacobian's smallest singular value well above rounding). Rows that
-    repeat others make the multipliers non-unique and IPOPT's path depend on rounding: exo8
-    once had 29 — the toe heights of gait.held_sole_heights (which its flat foot's base
+    repeat others make the multipliers non-unique and IPOPT's path depend on rounding: exo8's
+    old gait had 26 — the toe heights of gait.held_sole_heights (which its flat foot's base
     coordinates already fix), the COP's toe-side row at the guard that puts the COP at the toe,
-    the lifted heel's height at the toe domain's first node and the state bounds of that node
-    (copies of the flat foot's last) — and its seed reached 2 of 8 rounding-level perturbations
-    of its guess, at two optima; now 8 of 8 at one. (rabbit and exo_flatfoot keep one and two
-    such rows: the height of the relabelled swing foot at the first node, fixed by the reset;
-    their seeds are robust: benchmarks/bench_seed_robustness.py.)"""
+    the lifted heel's height at the toe domain's first node — and the state bounds of that node
+    (copies of the flat foot's last) are active together at the new one; its seed reached 2 of
+    8 rounding-level perturbations of its guess, at two optima, and now 8 of 8 at one. Fails on
+    the transcription before the fix. (rabbit and exo_flatfoot keep one and two such rows, the
+    relabelled swing foot's heights at the first node and exo_flatfoot's swing toe at its flat
+    strike; their seeds are robust: benchmarks/bench_seed_robustness.py.)"""
     from gaitopt.library.generate import _restore_warm_start
     from gaitopt.library.io import read_library
     from gaitopt.library.sweep import LibraryBuilder

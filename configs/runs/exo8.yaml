@@ -43,14 +43,15 @@ checks:
   # of its state component's range.
   dynamics_tol: 1.0e-2
 solver:
-  # The seed solve (from the initial guess, 1.0 m/s): 64 iterations, 1.3 s, and the same gait
+  # The seed solve (from the initial guess, 1.0 m/s): 52 iterations, 1.0 s, and the same gait
   # from every rounding-level perturbation of the guess (benchmarks/bench_seed_robustness.py).
-  # It needs IPOPT's gradient-based scaling: without it the seed converges to a gait whose
-  # re-integration misses by 3 %. IPOPT lowers its barrier sooner and further (the rabbit's
-  # barrier_tol_factor and mu_linear_decrease_factor): 64 iterations instead of 86; METIS' order
-  # and merged subexpressions: 1.3 s instead of 1.5-1.6 s. Until the transcription dropped the
-  # rows that repeated others (LICQ; tests/integration/test_transcription.py) the path was chaotic
-  # (2 of 8 perturbations accepted, at two optima) and took 137-153 iterations, 3.5-4.5 s.
+  # IPOPT's gradient-based scaling: without it the seed reaches another optimum (cost 950.7, 94
+  # iterations). IPOPT lowers its barrier sooner and further (the rabbit's barrier_tol_factor and
+  # mu_linear_decrease_factor): 52 iterations instead of 61. METIS' order and merged
+  # subexpressions: 1.0 s instead of 1.26 s (MUMPS' own order) and 1.14 s (unmerged). Until the
+  # transcription dropped the rows that repeated others (LICQ; tests/integration/
+  # test_transcription.py) the path was chaotic (2 of 8 perturbations accepted, at two optima)
+  # and took 137-153 iterations, 3.5-4.5 s.
   nlp_scaling: gradient-based
   barrier_tol_factor: 1000.0
   mu_linear_decrease_factor: 0.05

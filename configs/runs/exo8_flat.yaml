@@ -3,7 +3,8 @@
 # flat-foot domain lasts at least 0.1 s (a quarter of the 0.4 s step), with exo8_reserve.yaml's 5 %
 # of mu in reserve. Seeded from the shipped exo8_reserve library, whose gaits violate that bound,
 # the bound is approached in three stages (0.04, 0.07, 0.1 s; library.seed_stages: 52, 31 and 27
-# iterations); a cold seed (library.seed_from=null, seed_stages=1) reaches the same gaits in 86. Without the reserve the interpolated 1.05 m/s gait leaves the
+# iterations); a cold seed (library.seed_from=null, seed_stages=1) reaches the same gaits in 86.
+# Without the reserve the interpolated 1.05 m/s gait leaves the
 # friction cone at push-off; with it the library and interpolated gaits are certified at the
 # closed-loop gain 20 1/s. Generate exo8.yaml, then exo8_reserve.yaml first.
 format: gaitopt-run/1

@@ -182,6 +182,12 @@ class GaitNLP:
         self._vars = []
         for plan, grid in zip(prob.domains, self.grids):
             d, outs, K, tag = plan.domain, plan.outputs, grid.n_nodes, f"d{plan.index}"
+            # entered from the previous domain without an impact or a relabelling: this domain's
+            # first node is that one's last (up to a change of frame), through the continuity
+            # rows; rows and bounds repeated at that node would be active duplicates (LICQ)
+            prev = prob.domains[plan.index - 1].domain
+            continued = (len(prob.domains) > 1 and prev.reset.impact is None
+                         and not prev.reset.relabel)
             c = d.contact
             T = lay.add(f"{tag}.T", 1, lb=plan.duration.min, ub=plan.duration.max,
                         guess=max(plan.duration.min, min(plan.duration.max, 0.5)))
@@ -204,6 +210,11 @@ class GaitNLP:
                 ANC = lay.add(f"{tag}.anchor", c.n_c, lb=-10.0, ub=10.0)
                 cols = [red["lift"](Z[:, k], ANC, DZ[:, k], DDZ[:, k]) for k in range(K)]
                 Q, DQ, DDQ = (ca.horzcat(*[col[i] for col in cols]) for i in range(3))
+            if continued:  # the state bounds at the first node repeat the previous last node's
+                for name in ("q", "dq", "z", "dz"):
+                    if f"{tag}.{name}" in lay:
+                        lay[f"{tag}.{name}"].lb[:, 0] = -np.inf
+                        lay[f"{tag}.{name}"].ub[:, 0] = np.inf
             U = (lay.add(f"{tag}.u", (m.n_u, K), lb=-ub_u, ub=ub_u, nodes=plan.index)
                  if m.n_u else ca.SX(0, K))
             V = (lay.add(f"{tag}.v", (m.n_h, K), lb=-ub_v, ub=ub_v, nodes=plan.index)
@@ -268,16 +279,11 @@ class GaitNLP:
             dtheta = outs.dtheta
             ddtheta = outs.ddtheta
             heights = {p: point_fn(p) for p in plan.free_points}
-            # points the previous domain's contact held, when no impact or relabelling lies
-            # between (a change of frame to a point on the ground keeps heights): at this
-            # domain's first node they are on the ground through the continuity rows, so a
-            # height row there would be an active duplicate of them, which breaks LICQ
-            prev = prob.domains[plan.index - 1].domain
-            pr = prev.reset
-            entry_held = (set(prev.contact.constrained_points)
-                          if len(prob.domains) > 1 and pr.impact is None and not pr.relabel
-                          and (pr.reframe is None or pr.reframe in prev.contact.ground_points)
-                          else set())
+            # points the previous domain's contact held are on the ground at a continued
+            # domain's first node (a change of frame to a point on the ground keeps heights)
+            entry_held = (set(prev.contact.constrained_points) if continued and (
+                prev.reset.reframe is None or prev.reset.reframe in prev.contact.ground_points)
+                else set())
             ddy2 = outs.ddy2
             eps = gait.output_gain
             kd, kp2 = 2.0 * eps, eps**2
@@ -416,13 +422,6 @@ class GaitNLP:
                 self._check_held(prob.domains[i], prob.domains[j])
                 rows = np.setdiff1d(rows, n + red["E"])
             G.add(f"d{i}.reset_continuity", (starts[j] - ends[i])[rows.tolist()])
-            if nd > 1 and not impacts[i] and not prob.domains[i].domain.reset.relabel:
-                # the next domain's first node is this one's last (up to a change of frame): its
-                # state bounds there repeat those of the last node, active together (LICQ)
-                for name in ("q", "dq", "z", "dz"):
-                    if f"d{j}.{name}" in lay:
-                        blk = lay[f"d{j}.{name}"]
-                        blk.lb[:, 0], blk.ub[:, 0] = -np.inf, np.inf
         # (j) speed, step length and duration, clearance; (k) retraction
         step = ca.dot(_ground_frame(0.0)[0], shift)
         G.add("speed", step - v_target * total_T)

@@ -127,13 +127,13 @@ def test_exo8_active_constraints_are_independent_at_its_shipped_gait():
     from gaitopt.library.io import read_library
     from gaitopt.library.sweep import LibraryBuilder
 
-    run, speed = "exo8", 1.0
-    path = ROOT / "configs" / "runs" / f"{run}.yaml"
+    speed = 1.0
+    path = ROOT / "configs" / "runs" / "exo8.yaml"
     cfg = load_run_config(path, [])
     model = load_model(cfg.model_path(path))
     builder = LibraryBuilder(model, cfg)
     nlp = builder.nlp
-    lib = read_library(ROOT / "gait_library" / f"{run}.h5")
+    lib = read_library(ROOT / "gait_library" / "exo8.h5")
     gait = next(g for g in lib.gaits if abs(g.speed_target - speed) < 1e-9)
     assert _restore_warm_start(builder, [gait])
     x = gait.x
@@ -149,7 +149,7 @@ def test_exo8_active_constraints_are_independent_at_its_shipped_gait():
     A /= np.linalg.norm(A, axis=1, keepdims=True)
     assert A.shape[0] <= nlp.n_x
     s = np.linalg.svd(A, compute_uv=False)
-    assert s[-1] > 1e-10, (run, int((s < 1e-10).sum()), s[-3:])
+    assert s[-1] > 1e-10, (int((s < 1e-10).sum()), s[-3:])
 
 
 def test_exo8_seed_guess_keeps_the_feet_above_the_ground():

@@ -90,9 +90,15 @@ _DERIVATIVES = {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_h
 _ORACLE = "gait_nlp"   # the compiled NLP's (x, p) -> (f, g)
 _COMPILED_FORMAT = "gait_nlp/1"   # part of the cache key: change it when _load_compiled's make does
 
-# gcc flags of the compiled NLP; no contraction of a*b+c into fused multiply-adds, so the
-# compiled code computes what casadi's virtual machine computes, operation for operation
-_COMPILE_FLAGS = ("-O0", "-ffp-contract=off")
+# gcc flags of the compiled NLP; no contraction of a*b+c into fused multiply-adds and no
+# reassociation (gcc never reorders floating-point operations without -ffast-math), so the
+# compiled code computes what casadi's virtual machine computes, operation for operation.
+# -Og rather than -O0: the code keeps its temporaries in registers and is 2.5x smaller (3.9 vs
+# 9.8 MB for the rabbit), which is what its speed inside IPOPT depends on -- between IPOPT's
+# factorisations the code is fetched from the shared L3 cache or memory, not the 1 MB L2
+# (the rabbit library's solves 0.47-0.57 s against 0.50-0.92 s); it compiles in 18-26 s
+# instead of 12-15 s. -Os is as fast and compiles in 35-66 s.
+_COMPILE_FLAGS = ("-Og", "-ffp-contract=off")
 
 
 # IPOPT's own defaults of the two barrier-update options: passed only when a run changes them
@@ -187,7 +193,7 @@ class GaitSolver:
         Lagrangian -- the Functions nlpsol builds itself -- as one shared library compiled once
         into gaitopt's cache, keyed by the serialised NLP (so a cache hit builds no derivative
         at all), evaluated by every IPOPT instance. The C code performs the virtual machine's
-        operations in its order (gcc -O0, no fused multiply-adds): the same values bit for bit,
+        operations in its order (gcc -Og, no fused multiply-adds): the same values bit for bit,
         the same iterates, the same gaits. False (and a message on stderr) when there is no C
         compiler, when it fails or when the cache cannot be written."""
         import sys

@@ -68,10 +68,7 @@ def main() -> int:
                 solve._COMPILE_FLAGS = (lv, "-ffp-contract=off")
                 t0 = time.perf_counter()
                 b = LibraryBuilder(model, cfg)
-                b.solver._instance(False)
-                b.solver._instance(True)
-                if b.coarse_intervals is not None:
-                    b.coarse()[1]._instance(False)
+                b.build_solvers()
                 compile_s[lv] = time.perf_counter() - t0
                 if not b.solver.compiled_now:
                     print(f"{lv}: nothing was compiled (no C compiler?)", file=sys.stderr)

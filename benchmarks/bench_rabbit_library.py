@@ -61,10 +61,7 @@ def main() -> None:
 
     t0 = time.perf_counter()
     b = LibraryBuilder(model, cfg)
-    b.solver._instance(False)
-    b.solver._instance(True)
-    if b.coarse_intervals is not None:
-        b.coarse()[1]._instance(False)
+    b.build_solvers()
     build_g = time.perf_counter() - t0
     print(f"gaitopt derivatives: {b.solver.derivatives}"
           + (f" ({'compiled now' if b.solver.compiled_now else 'loaded from'} "

@@ -148,6 +148,15 @@ class LibraryBuilder:
             self.coarse_build_time_s = time.perf_counter() - t0
         return self._coarse
 
+    def build_solvers(self) -> None:
+        """Build now every IPOPT instance a sweep uses (they are otherwise built on first use):
+        the run grid's cold and warm instances and, with a coarse start, the coarse grid's NLP
+        and cold instance -- so that a benchmark's timing of the solves excludes their build."""
+        self.solver._instance(False)
+        self.solver._instance(True)
+        if self.coarse_intervals is not None:
+            self.coarse()[1]._instance(False)
+
     def _cold(self, speed: float, slope: float):
         """A solve from the initial guess. With a coarse start: the coarse grid from its own
         initial guess, then the run's grid from the coarse solution (:func:`regrid`) with the warm

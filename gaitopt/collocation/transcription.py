@@ -28,12 +28,16 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from gaitopt.collocation.layout import Constraints, Layout
 from gaitopt.collocation.problem import GaitProblem
+
+if TYPE_CHECKING:   # the library layer imports this module; only the annotation needs it
+    from gaitopt.library.gait import Gait
 
 
 class ReductionError(ValueError):
@@ -640,7 +644,7 @@ class GaitNLP:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-def unpack_gait(nlp: GaitNLP, result) -> "Gait":
+def unpack_gait(nlp: GaitNLP, result) -> Gait:
     """Build a :class:`~gaitopt.library.gait.Gait` from a solve result (numpy only)."""
     from gaitopt.library.gait import DomainTrajectory, Gait
     from gaitopt.numeric import call

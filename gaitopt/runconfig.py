@@ -196,7 +196,7 @@ class Solver(_Strict):
     derivatives: Literal["symbolic", "compiled"] = Field(
         "symbolic", description="symbolic: IPOPT evaluates f, g and their derivatives in "
         "casadi's virtual machine, built at every run; compiled: the same Functions compiled to "
-        "C once (gcc -Og; the rabbit run: 18-26 s) into gaitopt's cache ($GAITOPT_CACHE, default "
+        "C once (gcc -Og; the rabbit run: 26-34 s) into gaitopt's cache ($GAITOPT_CACHE, default "
         "~/.cache/gaitopt), keyed by the NLP, so later runs load them instead of building them "
         "(rabbit: 0.9 s -> 0.2 s) and compute the same values bit for bit (needs a C compiler; "
         "without one the run says so and builds them symbolically)")

@@ -95,9 +95,9 @@ _COMPILED_FORMAT = "gait_nlp/1"   # part of the cache key: change it when _load_
 # compiled code computes what casadi's virtual machine computes, operation for operation.
 # -Og rather than -O0: the code keeps its temporaries in registers and is 2.5x smaller (3.9 vs
 # 9.8 MB for the rabbit), which is what its speed inside IPOPT depends on -- between IPOPT's
-# factorisations the code is fetched from the shared L3 cache or memory, not the 1 MB L2
-# (the rabbit library's solves 0.47-0.57 s against 0.50-0.92 s); it compiles in 18-26 s
-# instead of 12-15 s. -Os is as fast and compiles in 35-66 s.
+# factorisations the code is fetched from the shared L3 cache or memory, not the 1 MB L2: the
+# rabbit library's solves 1.24x and a warm step 1.45x faster (benchmarks/bench_compile_flags.py),
+# for a first compile of 26-34 s instead of 15-17 s (both grids). -Os: 1.37x and 1.50x, 45-66 s.
 _COMPILE_FLAGS = ("-Og", "-ffp-contract=off")
 
 

@@ -6,12 +6,14 @@ Compiles the shipped rabbit run's NLP (configs/runs/rabbit.yaml, its 25 interval
 start's 5; ``solver.derivatives: compiled``) once per optimisation level, each into a fresh
 cache of its own (always with ``-ffp-contract=off``, as gaitopt compiles), then builds the whole
 library in this process ``--rounds`` times per level, the levels interleaved round by round so
-that a slow spell of the machine falls on all of them, and re-solves one warm sweep step (0.65 ->
-0.75 m/s from the secant predictor, 9 iterations) 11 times per round. Printed per level: the
-compile time of both grids, the run grid's code size (the shared library's text section, from binutils' ``size``), the
+that a slow spell of the machine falls on all of them, and re-solves one warm sweep step (the
+seed speed's second neighbour up from the secant through the seed and its first, 0.55, 0.65 ->
+0.75 m/s: 9 iterations) 11 times per round. Printed per level: the compile time of both grids,
+the run grid's code size (the shared library's text section, from binutils' ``size``), the
 library's median wall time in this process (solves, checks; no import or HDF5 file) and the warm
 step's median, with the ratios against the first level. Every level must give the first level's
-gaits bit for bit (the same operations in the same order); a level that does not is marked.
+gaits bit for bit (the same operations in the same order) and every solve must succeed; a level
+that does not is marked.
 """
 
 from __future__ import annotations
@@ -30,15 +32,15 @@ ROOT = Path(__file__).resolve().parents[1]
 RUN = ROOT / "configs" / "runs" / "rabbit.yaml"
 
 
-def code_size(lib: Path) -> int:
-    """Bytes of code in the shared library ``lib`` (binutils' ``size``; the file's size without
-    it)."""
+def code_size(lib: Path) -> tuple[int, str]:
+    """(bytes, what was measured): the code in the shared library ``lib`` (binutils' ``size``),
+    or, without ``size``, the whole file."""
     import subprocess
     try:
         out = subprocess.run(["size", str(lib)], capture_output=True, text=True).stdout
-        return int(out.splitlines()[1].split()[0])
+        return int(out.splitlines()[1].split()[0]), "code"
     except (OSError, IndexError, ValueError):
-        return lib.stat().st_size
+        return lib.stat().st_size, "file (no binutils size)"
 
 
 def main() -> int:
@@ -59,6 +61,11 @@ def main() -> int:
     if cfg.solver.derivatives != "compiled":
         print("the rabbit run does not compile its derivatives", file=sys.stderr)
         return 1
+    up = sorted(v for v in cfg.library.speeds_mps if v >= cfg.library.seed_speed_mps)
+    if len(up) < 3:
+        print("the rabbit run has no second speed above its seed", file=sys.stderr)
+        return 1
+    v0, v1, v2 = (round(v, 9) for v in up[:3])
     keep = os.environ.get("GAITOPT_CACHE")
     builders, compile_s, sizes = {}, {}, {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -73,9 +80,9 @@ def main() -> int:
                 if not b.solver.compiled_now:
                     print(f"{lv}: nothing was compiled (no C compiler?)", file=sys.stderr)
                     return 1
-                sizes[lv] = code_size(b.solver.compiled_library)
+                sizes[lv], what = code_size(b.solver.compiled_library)
                 builders[lv] = b
-                print(f"{lv}: compiled both grids in {compile_s[lv]:.1f} s, run grid's code "
+                print(f"{lv}: compiled both grids in {compile_s[lv]:.1f} s, run grid's {what} "
                       f"{sizes[lv] / 1e6:.1f} MB", flush=True)
         finally:
             if keep is None:
@@ -84,7 +91,7 @@ def main() -> int:
                 os.environ["GAITOPT_CACHE"] = keep
         runs = {lv: [] for lv in levels}
         steps = {lv: [] for lv in levels}
-        gaits = {}
+        gaits, failed = {}, {lv: [] for lv in levels}
         for r in range(a.rounds):
             for lv in levels:
                 b = builders[lv]
@@ -92,19 +99,30 @@ def main() -> int:
                 res = b.run()
                 runs[lv].append(time.perf_counter() - t0)
                 gaits[lv] = res.gaits
+                if res.failures:
+                    failed[lv].append(f"round {r + 1}: {len(res.failures)} library failures")
+                    continue
                 g = {round(x.speed_target, 9): x for x in res.gaits}
                 s = b.solver
-                pred = secant_guess(g[0.55], g[0.65], 0.75, s.lbx, s.ubx).x
+                pred = secant_guess(g[v0], g[v1], v2, s.lbx, s.ubx).x
                 for _ in range(11):
-                    out = s.solve([0.75, model.slope], pred, g[0.65].lam_x, g[0.65].lam_g)
+                    out = s.solve([v2, model.slope], pred, g[v1].lam_x, g[v1].lam_g)
                     steps[lv].append(out.wall_time_s)
+                    if not out.succeeded:
+                        failed[lv].append(f"round {r + 1}: the warm step {out.ipopt_status}")
             print(f"round {r + 1}: " + ", ".join(f"{lv} {runs[lv][-1]:.3f} s" for lv in levels),
                   flush=True)
     base = levels[0]
     med = statistics.median
     print(f"\n{'level':<6} {'compile s':>9} {'code MB':>8} {'library s':>10} {'ratio':>6} "
           f"{'warm step ms':>13} {'ratio':>6}  gaits")
+    if failed[base] or not steps[base]:
+        print(f"the baseline {base} failed ({'; '.join(failed[base])}): no ratios", file=sys.stderr)
+        return 1
     for lv in levels:
+        if failed[lv] or not steps[lv]:
+            print(f"{lv:<6} FAILED: {'; '.join(failed[lv]) or 'no warm step solved'}")
+            continue
         same = (len(gaits[lv]) == len(gaits[base]) and all(
             np.array_equal(x.x, y.x) for x, y in zip(gaits[lv], gaits[base])))
         print(f"{lv:<6} {compile_s[lv]:9.1f} {sizes[lv] / 1e6:8.1f} {med(runs[lv]):10.3f} "

@@ -1,6 +1,7 @@
 """gaitopt vs a plain CasADi transcription on the shipped rabbit library problem, in one run.
 
 Run:  python benchmarks/bench_rabbit_library.py [--speeds 0.15,0.55,1.05] [--skip-process]
+                                                [--set key=value ...]
 
 Both solve the rabbit gait at each speed of configs/runs/rabbit.yaml on the same grid
 (Hermite-Simpson, 25 intervals) with the same cost (int |u|^2 dt); the plain baselines
@@ -21,7 +22,9 @@ function evaluation versus its own linear algebra; and the wall time of the whol
 compiled-derivatives cache (the first run compiles, the other three load) and three times with
 ``solver.derivatives=symbolic`` (built in casadi at every run), with the ratio of the medians,
 and the median of the library's own warm steps (as the sweep solves them, from the secant
-predictor; all the solves of a step, read from the file of the first cached run).
+predictor; all the solves of a step, read from the file of the first cached run). ``--set``
+overrides the run file for gaitopt's solves and processes (e.g. ``solver.blas=bundled``). The
+baselines run in the same process and so on the BLAS gaitopt's first solver chose (printed).
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from plain_baseline import solve_plain  # noqa: E402
 
+from gaitopt.collocation import blas  # noqa: E402
 from gaitopt.library.gait import solve_totals  # noqa: E402
 from gaitopt.library.io import read_library  # noqa: E402
 from gaitopt.library.sweep import LibraryBuilder  # noqa: E402
@@ -54,8 +58,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--speeds", help="comma-separated subset of the run's speeds")
     ap.add_argument("--skip-process", action="store_true")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a run-file override for gaitopt (repeatable)")
     a = ap.parse_args()
-    cfg = load_run_config(RUN)
+    cfg = load_run_config(RUN, a.set)
     speeds = [float(v) for v in a.speeds.split(",")] if a.speeds else list(cfg.library.speeds_mps)
     model = load_model(cfg.model_path(RUN))
 
@@ -66,9 +72,10 @@ def main() -> None:
     print(f"gaitopt derivatives: {b.solver.derivatives}"
           + (f" ({'compiled now' if b.solver.compiled_now else 'loaded from'} "
              f"{b.solver.compiled_library})" if b.solver.compiled_library else ""))
+    print(f"BLAS under MUMPS (gaitopt's and the baselines'): {blas.in_use()}")
     # the run's grid alone from the initial guess, for comparison (no coarse start)
     fine_only = LibraryBuilder(model, load_run_config(
-        RUN, ["solver.coarse_start_intervals=null"])) if b.coarse_intervals else None
+        RUN, [*a.set, "solver.coarse_start_intervals=null"])) if b.coarse_intervals else None
     cold, cold_eval, cold_it, gaits, alone = [], [], [], {}, []
     for v in speeds:
         g = b.solve(v, model.slope)
@@ -140,8 +147,9 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             env = dict(os.environ, GAITOPT_CACHE=str(Path(tmp) / "cache"))
             walls = {}
-            for label, extra in (("compiled", []),
-                                 ("symbolic", ["--set", "solver.derivatives=symbolic"])):
+            sets = [arg for kv in a.set for arg in ("--set", kv)]
+            for label, extra in (("compiled", sets),
+                                 ("symbolic", [*sets, "--set", "solver.derivatives=symbolic"])):
                 for i in range(3 if label == "symbolic" else 4):
                     t0 = time.perf_counter()
                     proc = subprocess.run(

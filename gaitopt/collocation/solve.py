@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from gaitopt.collocation import blas as blas_choice
 from gaitopt.collocation.transcription import GaitNLP
 from gaitopt.errors import GaitoptError
 
@@ -65,6 +66,7 @@ class SolveResult:
     params: np.ndarray
     max_violation: float
     violations: dict[str, float] = field(default_factory=dict)
+    blas: str = ""               # the BLAS under IPOPT's MUMPS in this process (blas.in_use)
 
     @property
     def succeeded(self) -> bool:
@@ -78,7 +80,7 @@ class SolveResult:
     def stats(self) -> dict:
         return {"ipopt_status": self.ipopt_status, "iterations": self.iterations,
                 "wall_time_s": self.wall_time_s, "eval_time_s": self.eval_time_s,
-                "warm_start": self.warm, "max_violation": self.max_violation}
+                "warm_start": self.warm, "max_violation": self.max_violation, "blas": self.blas}
 
 
 # IPOPT's mumps_pivot_order values (MUMPS ICNTL(7)); SCOTCH (3) is not in casadi's MUMPS
@@ -126,7 +128,10 @@ class GaitSolver:
     ``retry_max_iter``: iteration cap of a restart from a neighbour's primal point (``solve(...,
     retry=True)``; default ``max_iter``); ``derivatives``: "symbolic" (built in casadi) or
     "compiled" (the same Functions compiled to C once and loaded from gaitopt's cache, see
-    :meth:`_load_compiled`; ``self.derivatives`` says which one is in use).
+    :meth:`_load_compiled`; ``self.derivatives`` says which one is in use); ``blas``: the BLAS
+    under MUMPS, "openblas" (scipy-openblas32's, kernels for this CPU) or "bundled" (casadi's
+    generic build), see :mod:`gaitopt.collocation.blas` -- per process, decided by the first
+    solver built before IPOPT is loaded (``self.blas`` and every result say which is in use).
     All instances share one set of derivative Functions, built with the first."""
 
     def __init__(self, nlp: GaitNLP, *, max_iter: int = 500, tol: float = 1e-8,
@@ -136,8 +141,11 @@ class GaitSolver:
                  warm_watchdog_trigger: int = 1, neg_curv_test_tol: float = 0.0,
                  barrier_tol_factor: float = _IPOPT_BARRIER_TOL_FACTOR,
                  mu_linear_decrease_factor: float = _IPOPT_MU_LINEAR_DECREASE_FACTOR,
-                 retry_max_iter: int | None = None, derivatives: str = "symbolic"):
+                 retry_max_iter: int | None = None, derivatives: str = "symbolic",
+                 blas: str = "openblas"):
         self.nlp = nlp
+        # before anything here loads IPOPT (the compiled derivatives' build does)
+        self.blas = blas_choice.use(blas)
         self.max_iter = max_iter
         base = {"ipopt.max_iter": max_iter, "ipopt.tol": tol,
                 "ipopt.constr_viol_tol": constr_viol_tol, "ipopt.print_level": print_level,
@@ -255,7 +263,7 @@ class GaitSolver:
                   neg_curv_test_tol=s.neg_curv_test_tol, retry_max_iter=s.retry_max_iter,
                   barrier_tol_factor=s.barrier_tol_factor,
                   mu_linear_decrease_factor=s.mu_linear_decrease_factor,
-                  derivatives=s.derivatives)
+                  derivatives=s.derivatives, blas=s.blas)
         kw.update(override)
         return cls(nlp, **kw)
 
@@ -319,4 +327,5 @@ class GaitSolver:
             objective=float(sol["f"]), iterations=int(st.get("iter_count", -1)),
             wall_time_s=wall, eval_time_s=float(eval_t), warm=warm, params=params,
             max_violation=float(viol.max(initial=0.0)),
-            violations={k: v for k, v in self.nlp.constraints.violations(g).items() if v > 1e-6})
+            violations={k: v for k, v in self.nlp.constraints.violations(g).items() if v > 1e-6},
+            blas=blas_choice.in_use())

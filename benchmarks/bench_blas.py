@@ -11,7 +11,8 @@ cache, compiled first if they are not there), then builds the whole library ``--
 (with the run's coarse start) and one warm step (the seed's second neighbour up from the secant
 through the seed and its first) 11 times. Each round also times ``gaitopt generate`` on the run
 as a process. Printed: the medians, their ratios (bundled / openblas), the BLAS each process
-really had, and whether both give the same iterations and gaits (largest difference in x).
+really had, and whether both give the same iterations and gaits (largest difference in x); a
+failed solve or process marks its choice FAILED and gives no table.
 """
 
 from __future__ import annotations
@@ -88,6 +89,7 @@ def main() -> int:
     run = ROOT / "configs" / "runs" / f"{a.run}.yaml"
     got = {c: {"library_s": [], "cold_s": [], "warm_s": [], "process_s": []} for c in CHOICES}
     info: dict = {}
+    failed: dict = {c: [] for c in CHOICES}
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(a.rounds):
             for c in CHOICES:
@@ -104,14 +106,16 @@ def main() -> int:
                     got[c][k] += d[k]
                 info[c] = d
                 info[c]["x"] = list(np.load(out.with_suffix(".npz")).values())
+                failed[c] += [f"round {r + 1}: {f}" for f in d["failed"]]
                 h5 = Path(tmp, f"{c}_{r}.h5")
                 t0 = time.perf_counter()
-                proc = subprocess.run(["gaitopt", "generate", str(run), "-o", str(h5), "--set",
-                                       f"solver.blas={c}"], capture_output=True, text=True,
+                proc = subprocess.run([sys.executable, "-m", "gaitopt.cli", "generate", str(run),
+                                       "-o", str(h5), "--no-resume", "--set", f"solver.blas={c}"],
+                                      capture_output=True, text=True,
                                       env=dict(os.environ, MPLBACKEND="Agg"))
                 got[c]["process_s"].append(time.perf_counter() - t0)
                 if proc.returncode != 0:
-                    info[c]["failed"].append(f"gaitopt generate exited {proc.returncode}")
+                    failed[c].append(f"round {r + 1}: gaitopt generate exited {proc.returncode}")
             print(f"round {r + 1}: " + ", ".join(
                 f"{c} library {statistics.median(got[c]['library_s'][-a.repeats:]):.3f} s, "
                 f"process {got[c]['process_s'][-1]:.2f} s" for c in CHOICES), flush=True)
@@ -119,8 +123,8 @@ def main() -> int:
     print(f"\n{a.run}, {a.rounds} processes per choice, interleaved")
     for c in CHOICES:
         print(f"  {c:<9} BLAS in use: {info[c]['blas']}"
-              + (f"  FAILED: {'; '.join(info[c]['failed'])}" if info[c]["failed"] else ""))
-    if any(info[c]["failed"] for c in CHOICES):
+              + (f"  FAILED: {'; '.join(failed[c])}" if failed[c] else ""))
+    if any(failed[c] for c in CHOICES):
         return 1
     rows = [("library in-process", "library_s", 1.0, "s"), ("cold solve", "cold_s", 1e3, "ms"),
             ("warm step", "warm_s", 1e3, "ms"), ("gaitopt generate", "process_s", 1.0, "s")]

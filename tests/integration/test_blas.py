@@ -45,7 +45,7 @@ b = LibraryBuilder(load_model(cfg.model_path(run)), cfg)
 res = b.run()
 maps = blas._mapped()
 lib = blas.forwarding_library()
-json.dump({"solver_blas": b.solver.blas, "in_use": blas.in_use(),
+result = {"solver_blas": b.solver.blas, "in_use": blas.in_use(),
            "stats_blas": [g.solve_stats["blas"] for g in res.gaits],
            "bundled_mapped": str(blas._casadi_dir() / blas._BUNDLED_SONAME) in maps,
            "forwarding": str(lib) if lib else None,
@@ -53,7 +53,9 @@ json.dump({"solver_blas": b.solver.blas, "in_use": blas.in_use(),
            "scipy_openblas_mapped": str(blas._scipy_openblas()) in maps,
            "failures": len(res.failures),
            "iterations": [g.solve_stats["iterations"] for g in res.gaits],
-           "x": [g.x.tolist() for g in res.gaits]}, open(out, "w"))
+           "x": [g.x.tolist() for g in res.gaits]}
+with open(out, "w") as fh:
+    json.dump(result, fh)
 """
 
 

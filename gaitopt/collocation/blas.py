@@ -43,7 +43,9 @@ _BUNDLED_SONAME = "libcasadi-tp-openblas.so.0"
 _FORMAT = "casadi-blas-forward/1"   # part of the cache key: change it when the shim's build does
 BUNDLED = "casadi's bundled OpenBLAS"
 
-_state: dict = {"loaded": None, "told": set(), "fixed": None}
+# loaded: (forwarding library, scipy-openblas32's library, path) once loaded; decided: the BLAS
+# the first gait solver settled on; fixed: in_use()'s answer once IPOPT is loaded
+_state: dict = {"loaded": None, "decided": None, "told": set(), "fixed": None}
 
 
 def _casadi_dir() -> Path:
@@ -81,17 +83,18 @@ def elf_dynamic_symbols(path: Path) -> tuple[set[str], set[str]]:
     return defined, undefined
 
 
-def _mapped() -> list[str]:
-    """Paths of the files mapped into this process (Linux ``/proc/self/maps``; empty elsewhere)."""
+def _mapped() -> list[str] | None:
+    """Paths of the files mapped into this process (Linux ``/proc/self/maps``), or None where
+    that cannot be read."""
     try:
         with open("/proc/self/maps") as fh:
             return [line[line.index("/"):].rstrip("\n") for line in fh if "/" in line]
     except OSError:
-        return []
+        return None
 
 
-def _ipopt_loaded(maps: list[str]) -> bool:
-    return any("/libipopt.so" in p or "/libcoinmumps.so" in p for p in maps)
+def _ipopt_loaded(maps: list[str] | None) -> bool:
+    return any("/libipopt.so" in p or "/libcoinmumps.so" in p for p in maps or [])
 
 
 def _openblas_description(lib: ctypes.CDLL) -> str:
@@ -110,6 +113,8 @@ def in_use() -> str:
     if _state["fixed"] is not None:
         return _state["fixed"]
     maps = _mapped()
+    if maps is None:   # no /proc: the forwarding library is never loaded there (see _load)
+        return BUNDLED
     if not _ipopt_loaded(maps):
         return "not loaded"
     shim = _state["loaded"]
@@ -129,8 +134,9 @@ def _tell(key: str, text: str) -> None:
 
 
 def use(choice: str = "openblas") -> str:
-    """Make ``choice`` IPOPT's BLAS in this process, if IPOPT is not loaded yet; returns
-    :func:`in_use`'s description of what IPOPT will use (or uses).
+    """Make ``choice`` IPOPT's BLAS in this process, if IPOPT is not loaded yet and no earlier
+    call chose (the first gait solver decides; a later, different choice is reported on stderr
+    and ignored); returns the description (:func:`in_use`'s) of what IPOPT will use or uses.
 
     ``choice``: "openblas" (scipy-openblas32's, through the forwarding library of the module
     docstring, built once into gaitopt's cache with the C compiler) or "bundled" (casadi's own,
@@ -139,21 +145,24 @@ def use(choice: str = "openblas") -> str:
     says why on stderr (once) and IPOPT uses the bundled BLAS; every solve records which."""
     if choice not in ("openblas", "bundled"):
         raise ValueError(f"blas must be 'openblas' or 'bundled', not {choice!r}")
-    maps = _mapped()
-    if _state["loaded"] is not None or _ipopt_loaded(maps):
-        now = in_use() if _ipopt_loaded(maps) else _openblas_description(_state["loaded"][1])
-        if (choice == "openblas") != (now != BUNDLED):
-            _tell(f"late-{choice}", f"solver.blas {choice!r} cannot take effect: IPOPT's BLAS in "
-                  f"this process is already {now} (the first solver decides)")
-        return now
-    if choice == "bundled":
-        return BUNDLED
-    why = _load()
-    if why:
-        _tell("no-openblas", f"solver.blas 'openblas': {why}; IPOPT uses {BUNDLED} (generic "
-              "Core2 kernels, slower)")
-        return BUNDLED
-    return _openblas_description(_state["loaded"][1])
+    if _state["decided"] is None and _ipopt_loaded(_mapped()):
+        _state["decided"] = in_use()   # IPOPT was loaded before any gait solver
+    if _state["decided"] is None:       # the first solver decides
+        if choice == "bundled":
+            _state["decided"] = BUNDLED
+        else:
+            why = _load()
+            if why:
+                _tell("no-openblas", f"solver.blas 'openblas': {why}; IPOPT uses {BUNDLED} "
+                      "(generic Core2 kernels, slower)")
+            _state["decided"] = BUNDLED if why else _openblas_description(_state["loaded"][1])
+        return _state["decided"]
+    now = _state["decided"]
+    if (choice == "openblas") != (now != BUNDLED):
+        _tell(f"late-{choice}", f"solver.blas {choice!r} cannot take effect: IPOPT's BLAS in "
+              f"this process is already {now} (the first solver, or IPOPT loaded before any, "
+              "decides)")
+    return now
 
 
 def _scipy_openblas() -> Path | None:
@@ -181,7 +190,10 @@ def _load() -> str | None:
     bundled = _casadi_dir() / _BUNDLED_SONAME
     if not bundled.exists():
         return f"casadi {ca.__version__} has no {_BUNDLED_SONAME} to stand in for"
-    if str(bundled) in _mapped():
+    maps = _mapped()
+    if maps is None:
+        return "cannot read /proc/self/maps to see whether IPOPT is loaded yet"
+    if str(bundled) in maps:
         return f"{bundled} is already loaded in this process"
     from gaitopt.errors import GaitoptError
 

@@ -158,3 +158,16 @@ def test_a_damaged_forwarding_library_in_the_cache_is_built_again(tmp_path, monk
     assert fast["solver_blas"].startswith("scipy-openblas32 ")
     assert fast["forwarding"] == str(lib) and fast["forwarding_mapped"]
     assert lib.read_bytes()[:4] == b"\x7fELF" and lib.stat().st_size > 10_000
+
+
+def test_the_first_choice_in_a_process_decides(tmp_path):
+    """'bundled' first, then 'openblas': the second cannot take effect, says so once, and the
+    forwarding library is never loaded; a repeated request is silent."""
+    code = ("from gaitopt.collocation import blas\n"
+            "print(blas.use('bundled')); print(blas.use('openblas')); print(blas.use('openblas'))\n"
+            "print(blas.forwarding_library())\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env={**os.environ, "GAITOPT_CACHE": str(tmp_path)})
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split("\n")[:4] == [blas.BUNDLED] * 3 + ["None"]
+    assert proc.stderr.count("solver.blas 'openblas' cannot take effect") == 1

@@ -153,8 +153,8 @@ def use(choice: str = "openblas") -> str:
         else:
             why = _load()
             if why:
-                _tell("no-openblas", f"solver.blas 'openblas': {why}; IPOPT uses {BUNDLED} "
-                      "(generic Core2 kernels, slower)")
+                _tell("no-openblas", f"solver.blas 'openblas': {why}; IPOPT uses {BUNDLED}"
+                      + (" (generic Core2 kernels, slower)" if sys.platform == "linux" else ""))
             _state["decided"] = BUNDLED if why else _openblas_description(_state["loaded"][1])
         return _state["decided"]
     now = _state["decided"]

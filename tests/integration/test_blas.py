@@ -171,3 +171,21 @@ def test_the_first_choice_in_a_process_decides(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split("\n")[:4] == [blas.BUNDLED] * 3 + ["None"]
     assert proc.stderr.count("solver.blas 'openblas' cannot take effect") == 1
+
+
+@pytest.mark.skipif(not (sys.platform == "linux" and platform.machine() == "x86_64"
+                         and blas._scipy_openblas() is not None and BUNDLED_LIB.exists()),
+                    reason="the forwarding library is built on x86-64 Linux only, from "
+                           "scipy-openblas32 and casadi's bundled OpenBLAS")
+def test_without_a_compiler_openblas_says_why_and_the_bundled_blas_is_used(tmp_path):
+    """No C compiler and nothing in the cache: no forwarding library, a message naming the
+    reason, and the bundled BLAS reported."""
+    code = ("from gaitopt.collocation import blas\n"
+            "print(blas.use('openblas')); print(blas.forwarding_library())\n")
+    env = {k: v for k, v in os.environ.items() if k != "CC"}
+    env.update(PATH=str(tmp_path / "empty"), GAITOPT_CACHE=str(tmp_path / "cache"))
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split("\n")[:2] == [blas.BUNDLED, "None"]
+    assert "solver.blas 'openblas'" in proc.stderr and "no C compiler" in proc.stderr
+    assert not list((tmp_path / "cache").glob("casadi_blas_*"))

@@ -221,8 +221,9 @@ def cmd_generate(args) -> int:
     sw = res.sweep
     print(_summary_table(sw.gaits, sw.failures))
     from gaitopt.collocation import blas
-    if blas.in_use() != "not loaded":
-        print(f"IPOPT's linear algebra: MUMPS on {blas.in_use()} (solver.blas)")
+    linear_algebra = blas.in_use()
+    if linear_algebra != "not loaded":   # a run resumed whole solves nothing
+        print(f"IPOPT's linear algebra: MUMPS on {linear_algebra} (solver.blas)")
     print(f"wrote {res.path}: {len(sw.gaits)} gaits accepted, {len(sw.failures)} failed"
           + (f", {res.resumed} reused from a checkpoint" if res.resumed else "")
           + f" ({res.wall_time_s:.2f} s, NLP and IPOPT build {sw.build_time_s:.2f} s)")

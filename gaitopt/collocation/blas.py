@@ -13,7 +13,7 @@ scipy-openblas has) is a jump to its ``scipy_`` twin, and loads it before IPOPT 
 dynamic linker then finds a loaded library of that soname and gives it to libipopt and libcoinmumps
 instead of reading the bundled file, which is never mapped. The forwarding library is one jump
 instruction per function (4,997 with casadi 3.8.2 and scipy-openblas32 0.3.34), assembled by the
-C compiler in ~0.2 s (x86-64 Linux only).
+C compiler in ~0.3 s (x86-64 Linux only).
 
 Measured (``python benchmarks/bench_blas.py``, fresh processes, interleaved): MUMPS' dgemm 14 % ->
 6.5 % of a warm rabbit solve; rabbit warm steps 1.13-1.18x, cold solves 1.08-1.11x and the
@@ -239,29 +239,30 @@ def cached_path(target: Path, bundled: Path) -> Path:
     return cache_dir() / f"casadi_blas_{digest.hexdigest()[:16]}.so"
 
 
-def forwarded(target: Path, bundled: Path) -> list[str]:
-    """The functions the forwarding library defines: every function ``bundled`` (casadi's
-    OpenBLAS) exports whose ``scipy_`` twin ``target`` (scipy-openblas32's) exports."""
-    wanted, _ = elf_dynamic_symbols(bundled)
-    have, _ = elf_dynamic_symbols(target)
-    return sorted(n for n in wanted if "scipy_" + n in have)
-
-
 def _build(lib: Path, target: Path, bundled: Path) -> str | None:
-    """Assemble the forwarding library into ``lib`` (atomically); the reason when it fails."""
+    """Assemble the forwarding library into ``lib`` (atomically): every function ``bundled``
+    (casadi's OpenBLAS) exports whose ``scipy_`` twin ``target`` (scipy-openblas32's) exports, as
+    a jump to that twin. Returns the reason when it cannot."""
     from gaitopt.model.codegen import _install, compiler
 
     cc = compiler()
     if cc is None:
         return "no C compiler to build the forwarding library (set $CC or install gcc)"
     try:
-        names = forwarded(target, bundled)
+        wanted, _ = elf_dynamic_symbols(bundled)
+        have, _ = elf_dynamic_symbols(target)
+        names = sorted(n for n in wanted if "scipy_" + n in have)
         # every casadi library that links the bundled BLAS will be given this one instead: it
-        # must find all it imports from it here (casadi 3.8.2's 12 such libraries do)
-        missing = elf_dynamic_symbols(bundled)[0].difference(names)
+        # must find all it imports from it here (casadi 3.8.2's 12 such libraries do). The
+        # wheel holds each library under several names (libipopt.so, .so.3, .so.3.14.19), as
+        # copies: one of each is read
+        missing = wanted.difference(names)
+        seen = {_BUNDLED_SONAME.split(".so")[0]}
         for dep in sorted(_casadi_dir().glob("*.so*")):
-            if dep.name.startswith(_BUNDLED_SONAME.split(".so")[0]) or dep.is_symlink():
+            stem = dep.name.split(".so")[0]
+            if stem in seen:
                 continue
+            seen.add(stem)
             if _BUNDLED_SONAME.encode() in dep.read_bytes():
                 lacking = sorted(elf_dynamic_symbols(dep)[1] & missing)
                 if lacking:

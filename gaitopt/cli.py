@@ -224,7 +224,8 @@ def cmd_generate(args) -> int:
     linear_algebra = blas.in_use()
     if linear_algebra != "not loaded":   # a run resumed whole solves nothing
         print(f"IPOPT's linear algebra: MUMPS on {linear_algebra} (solver.blas)")
-    print(f"wrote {res.path}: {len(sw.gaits)} gaits accepted, {len(sw.failures)} failed"
+    n = len(sw.gaits)
+    print(f"wrote {res.path}: {n} gait{'' if n == 1 else 's'} accepted, {len(sw.failures)} failed"
           + (f", {res.resumed} reused from a checkpoint" if res.resumed else "")
           + f" ({res.wall_time_s:.2f} s, NLP and IPOPT build {sw.build_time_s:.2f} s)")
     rc = EXIT_OK if res.all_accepted else EXIT_FAILED

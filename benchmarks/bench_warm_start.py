@@ -15,20 +15,39 @@ instance, started from
   multipliers extrapolated the same way too, and the exact primal point with quadratically
   extrapolated multipliers,
 
+* the tangent (sensitivity) predictor x_l + dv dx/dv, with the neighbour's multipliers or with
+  the multipliers predicted too: dx/dv from the KKT system at the neighbour of its equality rows
+  and active inequalities and bounds (|multiplier| > 1e-6), the Hessian of the Lagrangian and the
+  rows' derivatives in the speed, built in casadi; rows that repeat others (the rabbit has one)
+  are found by an SVD of the active Jacobian and left out, and the system is solved by scipy
+  (``spsolve``; the time printed per gait is that experiment's, not what a production solver
+  would take),
+
 and prints per variant the iterations of each step, their sum and the median wall time. Every
 variant must reach the library's gait (objective to 1e-6, relative); a step that does not is
 marked. The iterations are this machine's IPOPT path, not a timing: they do not vary from run to
 run.
+
+``--option JSON`` (repeatable) also re-solves the sweep's own nine warm steps, each from the start
+the sweep gives it (the neighbour, then the secant), with the run's warm instance and with the
+warm instance plus each set of nlpsol options, interleaved for ``--rounds`` rounds (default 3),
+and prints iterations, their sum and the median time per variant -- e.g. ``--option
+'{"ipopt.mumps_pivot_order": 0}' --option '{"ipopt.tol": 1e-6, "ipopt.constr_viol_tol": 1e-6}'``.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import statistics
 import sys
 import time
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -49,7 +68,104 @@ def extrapolate(values, speeds, v):
     return out
 
 
+def _csc(m) -> sp.csc_matrix:
+    m = ca.DM(m)
+    r, c = m.sparsity().get_triplet()
+    return sp.csc_matrix((np.asarray(m.nonzeros()), (r, c)), shape=m.shape)
+
+
+class Tangent:
+    """dx/dv, dlam_g/dv, dlam_x/dv at a solved gait (speed is the NLP's first parameter), from
+    the KKT system of the equality rows and the active inequalities and bounds."""
+
+    def __init__(self, solver, slope: float):
+        d = solver.nlp.nlp_dict(cse=True)
+        x, p, g = d["x"], d["p"], d["g"]
+        lam = ca.SX.sym("lam", g.shape[0])
+        grad_l = ca.gradient(d["f"] + ca.dot(lam, g), x)
+        self.fun = ca.Function("kkt", [x, p, lam], [ca.jacobian(grad_l, x), ca.jacobian(g, x),
+                                                    ca.jacobian(grad_l, p)[:, 0],
+                                                    ca.jacobian(g, p)[:, 0]])
+        self.eq = solver.lbg == solver.ubg
+        self.slope = slope
+        self.dropped: dict[float, int] = {}
+
+    def __call__(self, gait):
+        h, jac, lp, gp = self.fun(gait.x, [gait.speed_target, self.slope], gait.lam_g)
+        h, jac = _csc(h), _csc(jac)
+        lp, gp = np.asarray(ca.DM(lp)).ravel(), np.asarray(ca.DM(gp)).ravel()
+        rows = np.where(self.eq | (np.abs(gait.lam_g) > 1e-6))[0]
+        bounds = np.where(np.abs(gait.lam_x) > 1e-6)[0]
+        n = gait.x.size
+        e = sp.csr_matrix((np.ones(bounds.size), (np.arange(bounds.size), bounds)),
+                          shape=(bounds.size, n))
+        a = sp.vstack([jac[rows, :], e]).toarray()
+        u, sv, _ = np.linalg.svd(a, full_matrices=False)
+        # a row that repeats others: the largest entry of each left singular vector of ~0
+        drop = {int(np.argmax(np.abs(u[:, k]))) for k in np.where(sv < 1e-10 * sv[0])[0]}
+        keep = np.array([i for i in range(a.shape[0]) if i not in drop], dtype=int)
+        self.dropped[gait.speed_target] = len(drop)
+        ak = sp.csc_matrix(a[keep])
+        kkt = sp.bmat([[h, ak.T], [ak, None]], format="csc")
+        sol = spla.spsolve(kkt, -np.r_[lp, np.r_[gp[rows], np.zeros(bounds.size)][keep]])
+        mult = np.zeros(a.shape[0])
+        mult[keep] = sol[n:]
+        dlam_g = np.zeros(gait.lam_g.size)
+        dlam_g[rows] = mult[:rows.size]
+        dlam_x = np.zeros(n)
+        dlam_x[bounds] = mult[rows.size:]
+        return sol[:n], dlam_g, dlam_x
+
+
+def sweep_steps(gaits, up, down, lbx, ubx):
+    """The sweep's own warm steps: (v, x0, lam_x0, lam_g0) from the neighbour, then the secant."""
+    out = []
+    for chain in (up, down):
+        for k in range(1, len(chain)):
+            last = gaits[chain[k - 1]]
+            x0 = (secant_guess(gaits[chain[k - 2]], last, chain[k], lbx, ubx).x if k >= 2
+                  else last.x)
+            out.append((chain[k], x0, last.lam_x, last.lam_g))
+    return out
+
+
+def compare_options(s, model, gaits, up, down, options: list[dict], rounds: int) -> None:
+    steps = sweep_steps(gaits, up, down, s.lbx, s.ubx)
+    base = s._instance(True)
+    variants = [("the run's warm instance", base)] + [
+        (json.dumps(o), ca.nlpsol("gait_warm_variant", "ipopt", s._nlp_function,
+                                  dict(s._warm_opts, **s._derivatives, **s._oracle_opts, **o)))
+        for o in options]
+    walls = {name: [] for name, _ in variants}
+    its = {}
+    for _ in range(rounds):
+        for name, solver in variants:
+            row = []
+            for v, x0, lam_x, lam_g in steps:
+                t0 = time.perf_counter()
+                sol = solver(x0=x0, p=[v, model.slope], lbx=s.lbx, ubx=s.ubx, lbg=s.lbg,
+                             ubg=s.ubg, lam_x0=lam_x, lam_g0=lam_g)
+                walls[name].append(time.perf_counter() - t0)
+                st = solver.stats()
+                same = abs(float(sol["f"]) - gaits[v].objective) <= 1e-6 * abs(gaits[v].objective)
+                row.append(f"{st['iter_count']}" + ("" if st["success"] else
+                                                    " " + st["return_status"])
+                           + ("" if same or not st["success"] else " (another optimum)"))
+            its[name] = row
+    print(f"\nthe sweep's own {len(steps)} warm steps, {rounds} rounds interleaved:")
+    width = max(len(n) for n, _ in variants)
+    for name, _ in variants:
+        total = sum(int(i.split()[0]) for i in its[name])
+        print(f"  {name:<{width}}  [{', '.join(its[name])}]  sum {total:3d}  median "
+              f"{1e3 * statistics.median(walls[name]):.1f} ms")
+
+
 def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--option", action="append", default=[], help="JSON object of nlpsol options")
+    ap.add_argument("--rounds", type=int, default=3)
+    args = ap.parse_args()
+    options = [json.loads(o) for o in args.option]
     cfg = load_run_config(RUN)
     model = load_model(cfg.model_path(RUN))
     b = LibraryBuilder(model, cfg)
@@ -91,6 +207,23 @@ def main() -> int:
         "exact x, quadratic multipliers": lambda gs, t, v: (
             t.x, line(gs, "lam_x", v), line(gs, "lam_g", v)),
     }
+    tangent = Tangent(s, model.slope)
+    tangents: dict[float, tuple] = {}
+
+    def tangent_start(gs, v, multipliers: bool):
+        last = gs[-1]
+        if last.speed_target not in tangents:
+            t0 = time.perf_counter()
+            tangents[last.speed_target] = (tangent(last), time.perf_counter() - t0)
+        (dx, dlam_g, dlam_x), _ = tangents[last.speed_target]
+        dv = v - last.speed_target
+        x0 = np.clip(last.x + dv * dx, lbx, ubx)
+        if multipliers:
+            return x0, last.lam_x + dv * dlam_x, last.lam_g + dv * dlam_g
+        return x0, last.lam_x, last.lam_g
+
+    variants["tangent x, neighbour's multipliers"] = lambda gs, t, v: tangent_start(gs, v, False)
+    variants["tangent x and multipliers"] = lambda gs, t, v: tangent_start(gs, v, True)
     print(f"rabbit sweep steps with a predictor: "
           f"{', '.join(f'{a:.2f}->{c:.2f}' for _, a, c in steps)}")
     width = max(map(len, variants))
@@ -109,6 +242,13 @@ def main() -> int:
         total = sum(int(i.split()[0]) for i in its)
         print(f"  {name:<{width}}  [{', '.join(its)}]  sum {total:3d}  median "
               f"{statistics.median(walls):.3f} s")
+    print("  tangents (scipy, this experiment's cost, outside the times above): "
+          + ", ".join(f"{v:.2f} m/s {1e3 * dt:.0f} ms" + (f" ({tangent.dropped[v]} repeated "
+                                                          "row left out)"
+                                                          if tangent.dropped[v] else "")
+                      for v, (_, dt) in sorted(tangents.items())))
+    if options:
+        compare_options(s, model, gaits, up, down, options, args.rounds)
     return 0
 
 

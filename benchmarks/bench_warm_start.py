@@ -68,6 +68,20 @@ def extrapolate(values, speeds, v):
     return out
 
 
+def _outcome(iterations: int, succeeded: bool, status: str, objective: float, gait) -> str:
+    """A step's entry: its iterations, IPOPT's status if it failed, and whether a converged
+    solve reached the library's gait (objective to 1e-6, relative)."""
+    same = abs(objective - gait.objective) <= 1e-6 * abs(gait.objective)
+    return (f"{iterations}" + ("" if succeeded else " " + status)
+            + ("" if same or not succeeded else " (another optimum)"))
+
+
+def _report(name: str, width: int, its: list[str], walls: list[float]) -> None:
+    total = sum(int(i.split()[0]) for i in its)
+    print(f"  {name:<{width}}  [{', '.join(its)}]  sum {total:3d}  median "
+          f"{1e3 * statistics.median(walls):.1f} ms")
+
+
 def _csc(m) -> sp.csc_matrix:
     m = ca.DM(m)
     r, c = m.sparsity().get_triplet()
@@ -88,9 +102,9 @@ class Tangent:
                                                     ca.jacobian(g, p)[:, 0]])
         self.eq = solver.lbg == solver.ubg
         self.slope = slope
-        self.dropped: dict[float, int] = {}
 
     def __call__(self, gait):
+        """(dx/dv, dlam_g/dv, dlam_x/dv, the number of repeated rows left out)."""
         h, jac, lp, gp = self.fun(gait.x, [gait.speed_target, self.slope], gait.lam_g)
         h, jac = _csc(h), _csc(jac)
         lp, gp = np.asarray(ca.DM(lp)).ravel(), np.asarray(ca.DM(gp)).ravel()
@@ -104,7 +118,6 @@ class Tangent:
         # a row that repeats others: the largest entry of each left singular vector of ~0
         drop = {int(np.argmax(np.abs(u[:, k]))) for k in np.where(sv < 1e-10 * sv[0])[0]}
         keep = np.array([i for i in range(a.shape[0]) if i not in drop], dtype=int)
-        self.dropped[gait.speed_target] = len(drop)
         ak = sp.csc_matrix(a[keep])
         kkt = sp.bmat([[h, ak.T], [ak, None]], format="csc")
         sol = spla.spsolve(kkt, -np.r_[lp, np.r_[gp[rows], np.zeros(bounds.size)][keep]])
@@ -114,7 +127,7 @@ class Tangent:
         dlam_g[rows] = mult[:rows.size]
         dlam_x = np.zeros(n)
         dlam_x[bounds] = mult[rows.size:]
-        return sol[:n], dlam_g, dlam_x
+        return sol[:n], dlam_g, dlam_x, len(drop)
 
 
 def sweep_steps(gaits, up, down, lbx, ubx):
@@ -147,17 +160,13 @@ def compare_options(s, model, gaits, up, down, options: list[dict], rounds: int)
                              ubg=s.ubg, lam_x0=lam_x, lam_g0=lam_g)
                 walls[name].append(time.perf_counter() - t0)
                 st = solver.stats()
-                same = abs(float(sol["f"]) - gaits[v].objective) <= 1e-6 * abs(gaits[v].objective)
-                row.append(f"{st['iter_count']}" + ("" if st["success"] else
-                                                    " " + st["return_status"])
-                           + ("" if same or not st["success"] else " (another optimum)"))
+                row.append(_outcome(st["iter_count"], st["success"], st["return_status"],
+                                    float(sol["f"]), gaits[v]))
             its[name] = row
     print(f"\nthe sweep's own {len(steps)} warm steps, {rounds} rounds interleaved:")
     width = max(len(n) for n, _ in variants)
     for name, _ in variants:
-        total = sum(int(i.split()[0]) for i in its[name])
-        print(f"  {name:<{width}}  [{', '.join(its[name])}]  sum {total:3d}  median "
-              f"{1e3 * statistics.median(walls[name]):.1f} ms")
+        _report(name, width, its[name], walls[name])
 
 
 def main() -> int:
@@ -215,7 +224,7 @@ def main() -> int:
         if last.speed_target not in tangents:
             t0 = time.perf_counter()
             tangents[last.speed_target] = (tangent(last), time.perf_counter() - t0)
-        (dx, dlam_g, dlam_x), _ = tangents[last.speed_target]
+        (dx, dlam_g, dlam_x, _), _ = tangents[last.speed_target]
         dv = v - last.speed_target
         x0 = np.clip(last.x + dv * dx, lbx, ubx)
         if multipliers:
@@ -236,17 +245,13 @@ def main() -> int:
             t0 = time.perf_counter()
             r = s.solve([v, model.slope], x0, lam_x, lam_g)
             walls.append(time.perf_counter() - t0)
-            same = abs(r.objective - gaits[v].objective) <= 1e-6 * abs(gaits[v].objective)
-            its.append(f"{r.iterations}" + ("" if r.succeeded else " " + r.ipopt_status)
-                       + ("" if same or not r.succeeded else " (another optimum)"))
-        total = sum(int(i.split()[0]) for i in its)
-        print(f"  {name:<{width}}  [{', '.join(its)}]  sum {total:3d}  median "
-              f"{statistics.median(walls):.3f} s")
+            its.append(_outcome(r.iterations, r.succeeded, r.ipopt_status, r.objective,
+                                gaits[v]))
+        _report(name, width, its, walls)
     print("  tangents (scipy, this experiment's cost, outside the times above): "
-          + ", ".join(f"{v:.2f} m/s {1e3 * dt:.0f} ms" + (f" ({tangent.dropped[v]} repeated "
-                                                          "row left out)"
-                                                          if tangent.dropped[v] else "")
-                      for v, (_, dt) in sorted(tangents.items())))
+          + ", ".join(f"{v:.2f} m/s {1e3 * dt:.0f} ms"
+                      + (f" ({tan[3]} repeated row left out)" if tan[3] else "")
+                      for v, (tan, dt) in sorted(tangents.items())))
     if options:
         compare_options(s, model, gaits, up, down, options, args.rounds)
     return 0

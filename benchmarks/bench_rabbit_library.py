@@ -22,7 +22,10 @@ function evaluation versus its own linear algebra; and the wall time of the whol
 compiled-derivatives cache (the first run compiles, the other three load) and three times with
 ``solver.derivatives=symbolic`` (built in casadi at every run), with the ratio of the medians,
 and the median of the library's own warm steps (as the sweep solves them, from the secant
-predictor; all the solves of a step, read from the file of the first cached run). ``--set``
+predictor; all the solves of a step, read from the file of the first cached run); last, the
+issue's targets, each with its measurement, whether it is met, and (for the time limits) the
+limit scaled by this run's pinned baseline against the issue's ~0.17 s (exo8's target is
+measured by ``benchmarks/bench_seed_robustness.py --run exo8``). ``--set``
 overrides the run file for gaitopt's solves and processes (e.g. ``solver.blas=bundled``). The
 baselines run in the same process and so on the BLAS gaitopt's first solver chose (printed).
 """
@@ -52,6 +55,34 @@ from gaitopt.model import load_model  # noqa: E402
 from gaitopt.runconfig import load_run_config  # noqa: E402
 
 RUN = ROOT / "configs" / "runs" / "rabbit.yaml"
+
+# the issue's plain script, measured where its targets were set: ~0.17 s per cold gait
+ISSUE_PLAIN_COLD_S = 0.17
+
+
+def targets(pinned_cold: float, rows: list[tuple[str, float | None, float, str]]) -> None:
+    """The issue's targets against this run: ``rows`` of (target, measured, limit, kind) with
+    kind "max" (measured <= limit, seconds) or "min" (measured >= limit, a ratio). Each time
+    limit is also shown scaled by this run's pinned baseline against the issue's
+    ``ISSUE_PLAIN_COLD_S``: what the limit corresponds to on a machine this much slower or
+    faster (an estimate for reading the run, not a measurement)."""
+    scale = pinned_cold / ISSUE_PLAIN_COLD_S
+    print(f"\nthe issue's targets (this run's pinned baseline {pinned_cold:.3f} s per cold gait "
+          f"against the issue's {ISSUE_PLAIN_COLD_S} s: times here are {scale:.2f}x the issue's)")
+    print(f"  {'target':<48} {'measured':>9}  {'limit':>7}  {'status':<8} "
+          f"limit scaled ({scale:.2f}x)")
+    for name, value, limit, kind in rows:
+        if value is None:
+            print(f"  {name:<48} {'--':>9}  {'':>7}  not measured in this run")
+            continue
+        if kind == "min":
+            ok = value >= limit
+            print(f"  {name:<48} {value:8.2f}x  {limit:6.1f}x  {'met' if ok else 'NOT MET':<8} "
+                  "(a ratio: not scaled)")
+        else:
+            ok, ok_scaled = value <= limit, value <= limit * scale
+            print(f"  {name:<48} {value:8.3f}s  {limit:6.3f}s  {'met' if ok else 'NOT MET':<8} "
+                  f"{limit * scale:.3f} s: {'met' if ok_scaled else 'not met'}")
 
 
 def main() -> None:
@@ -142,6 +173,7 @@ def main() -> None:
     tot = sum(cold) + sum(warm)
     print(f"gaitopt IPOPT time: function evaluation {ev:.2f} s ({100 * ev / tot:.0f}%), linear "
           f"algebra and the rest {tot - ev:.2f} s ({100 * (tot - ev) / tot:.0f}%)")
+    own_warm, process = None, None
     if not a.skip_process:
         print()
         with tempfile.TemporaryDirectory() as tmp:
@@ -170,14 +202,26 @@ def main() -> None:
                         seed = json.loads(lib.config_json)["library"]["seed_speed_mps"]
                         steps = [g.solve_stats for g in lib.gaits if g.speed_target != seed]
                         # every solve a step took (a failed predicted start, a retry) counts
+                        own_warm = med(st['total_wall_time_s'] for st in steps)
                         print(f"  its warm steps as the sweep solves them: median "
                               f"{med(st['total_wall_time_s'] for st in steps):.3f} s, "
                               f"{med(st['total_iterations'] for st in steps):.0f} it "
                               f"(iterations {[st['total_iterations'] for st in steps]}, "
                               f"{sum(st['attempts'] for st in steps)} solves)")
         cm, sm = med(walls["compiled"]), med(walls["symbolic"])
+        process = cm
         print(f"library process median: symbolic {sm:.2f} s, compiled (cached) {cm:.2f} s, "
               f"ratio {sm / cm:.2f}x")
+    pinned = med(baselines["pinned"][1])
+    targets(pinned, [
+        ("cold solve >= 3x the plain (pinned) script", pinned / med(cold), 3.0, "min"),
+        ("cold solve <= 0.05 s median", med(cold), 0.05, "max"),
+        ("warm sweep step (from the neighbour) <= 0.02 s", med(warm) if warm else None, 0.02,
+         "max"),
+        ("the library's own warm steps <= 0.02 s", own_warm, 0.02, "max"),
+        ("whole library as a process (cached) <= 1.5 s", process, 1.5, "max")])
+    print(f"  function evaluation {100 * ev / tot:.0f}% of IPOPT's time (the goal: it no longer "
+          "dominates)")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,184 @@
+"""IPOPT's ReOptimizeTNLP against casadi's nlpsol on the rabbit sweep's warm steps.
+
+Run:  python benchmarks/bench_reoptimize.py [--rounds 5]
+
+casadi's IPOPT interface starts every solve with ``IpoptApplication::OptimizeTNLP``, which builds
+a new algorithm -- and a new MUMPS instance, whose analysis (ordering and symbolic factorisation,
+≈ 4 ms of a 6-iteration warm step) is redone. IPOPT's own C++ interface also offers
+``ReOptimizeTNLP``, which with ``warm_start_same_structure`` keeps the algorithm objects of the
+previous solve; whether that saves the analysis is what this script measures.
+
+It builds the shipped rabbit library in this process (configs/runs/rabbit.yaml, with its compiled
+derivatives), compiles ``benchmarks/reoptimize_driver.cpp`` -- a TNLP on the same compiled
+functions, linked against casadi's bundled IPOPT and its headers -- and re-solves the sweep's nine
+warm steps (each from the start the sweep gives it: the neighbour, then the secant) with the
+run's warm-start options three ways, interleaved for ``--rounds`` rounds:
+
+* casadi's nlpsol (the run's warm instance),
+* the TNLP with ``OptimizeTNLP`` at every solve (what casadi does, without casadi),
+* the TNLP with ``ReOptimizeTNLP`` and ``warm_start_same_structure`` after the first solve.
+
+Printed per way: the iterations of each step, their sum, the median wall time, and the largest
+difference from the library's gaits (the same algorithm on the same functions should give the same
+iterates). Needs g++ and casadi's IPOPT headers (``casadi/include/coin-or``); says so if either
+is missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from bench_warm_start import RUN, _outcome, _report, sweep_steps  # noqa: E402
+
+from gaitopt.library.sweep import LibraryBuilder  # noqa: E402
+from gaitopt.model import load_model  # noqa: E402
+from gaitopt.runconfig import load_run_config  # noqa: E402
+
+SOURCE = ROOT / "benchmarks" / "reoptimize_driver.cpp"
+_D = ctypes.POINTER(ctypes.c_double)
+
+
+def compile_driver(out: Path) -> Path:
+    """The driver as a shared library in ``out``, linked against casadi's libipopt."""
+    casadi_dir = Path(ca.__file__).parent
+    include = casadi_dir / "include" / "coin-or"
+    ipopt = sorted(casadi_dir.glob("libipopt.so.*"))
+    if shutil.which("g++") is None:
+        raise SystemExit("bench_reoptimize: needs g++ to compile benchmarks/reoptimize_driver.cpp")
+    if not (include / "IpTNLP.hpp").is_file() or not ipopt:
+        raise SystemExit(f"bench_reoptimize: casadi at {casadi_dir} ships no IPOPT headers "
+                         "(include/coin-or/IpTNLP.hpp) or no libipopt.so")
+    lib = out / "libreoptimize_driver.so"
+    subprocess.run(["g++", "-O2", "-std=c++17", "-shared", "-fPIC", "-w", f"-I{include}",
+                    str(SOURCE), "-o", str(lib), f"-L{casadi_dir}", f"-l:{ipopt[0].name}",
+                    f"-Wl,-rpath,{casadi_dir}", "-ldl"], check=True)
+    return lib
+
+
+class Driver:
+    """One IpoptApplication and TNLP of ``reoptimize_driver.cpp`` on a compiled NLP library,
+    with the nlpsol options ``options`` (their ``ipopt.`` entries)."""
+
+    def __init__(self, dll, compiled_nlp: Path, options: dict, reoptimize: bool):
+        self.dll, self.reoptimize = dll, reoptimize
+        self.handle = dll.driver_new(str(compiled_nlp).encode())
+        if not self.handle:
+            raise SystemExit(f"bench_reoptimize: cannot load {compiled_nlp} in the driver")
+        n, m = ctypes.c_int(), ctypes.c_int()
+        dll.driver_dims(self.handle, ctypes.byref(n), ctypes.byref(m))
+        self.n, self.m = n.value, m.value
+        for key, value in options.items():
+            if not key.startswith("ipopt."):
+                continue
+            k = key[len("ipopt."):].encode()
+            if isinstance(value, str):
+                rc = dll.driver_option_str(self.handle, k, value.encode())
+            elif isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+                rc = dll.driver_option_int(self.handle, k, int(value))
+            else:
+                rc = dll.driver_option_num(self.handle, k, float(value))
+            if rc:
+                raise SystemExit(f"bench_reoptimize: IPOPT refused the option {key} = {value!r}")
+        dll.driver_initialize(self.handle)
+
+    def solve(self, p, lbx, ubx, lbg, ubg, x0, lam_x0, lam_g0):
+        """(IPOPT's return status, 0 on success; iterations; x; objective)."""
+        inputs = [np.ascontiguousarray(a, float) for a in (p, lbx, ubx, lbg, ubg, x0, lam_x0,
+                                                             lam_g0)]
+        x, lam_x, lam_g = np.zeros(self.n), np.zeros(self.n), np.zeros(self.m)
+        f, iterations = ctypes.c_double(), ctypes.c_int()
+        ptr = [a.ctypes.data_as(_D) for a in inputs]
+        status = self.dll.driver_solve(
+            self.handle, int(self.reoptimize), ptr[0], len(inputs[0]), *ptr[1:],
+            x.ctypes.data_as(_D), lam_x.ctypes.data_as(_D), lam_g.ctypes.data_as(_D),
+            ctypes.byref(f), ctypes.byref(iterations))
+        return status, iterations.value, x, f.value
+
+
+def _bind(dll) -> None:
+    dll.driver_new.restype = ctypes.c_void_p
+    dll.driver_new.argtypes = [ctypes.c_char_p]
+    dll.driver_dims.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_int),
+                                ctypes.POINTER(ctypes.c_int)]
+    dll.driver_option_str.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_char_p]
+    dll.driver_option_num.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_double]
+    dll.driver_option_int.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int]
+    dll.driver_initialize.argtypes = [ctypes.c_void_p]
+    dll.driver_solve.argtypes = ([ctypes.c_void_p, ctypes.c_int, _D, ctypes.c_int] + [_D] * 11
+                                 + [ctypes.POINTER(ctypes.c_int)])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rounds", type=int, default=5)
+    args = ap.parse_args()
+    cfg = load_run_config(RUN)
+    model = load_model(cfg.model_path(RUN))
+    b = LibraryBuilder(model, cfg)
+    res = b.run()
+    if res.failures:
+        print("the library has failures; nothing to measure", file=sys.stderr)
+        return 1
+    s = b.solver
+    if s.compiled_library is None:
+        print("the run's derivatives are not compiled (no C compiler?); the driver needs them",
+              file=sys.stderr)
+        return 1
+    gaits = {round(g.speed_target, 9): g for g in res.gaits}
+    seed = cfg.library.seed_speed_mps
+    speeds = sorted(gaits)
+    up = [v for v in speeds if v >= seed]
+    down = [v for v in reversed(speeds) if v <= seed]
+    steps = sweep_steps(gaits, up, down, s.lbx, s.ubx)
+    with tempfile.TemporaryDirectory() as tmp:
+        dll = ctypes.CDLL(str(compile_driver(Path(tmp))))
+    _bind(dll)
+    warm = s._instance(True)
+    ways = {"casadi nlpsol": None,
+            "TNLP, OptimizeTNLP every solve": Driver(dll, s.compiled_library, s._warm_opts, False),
+            "TNLP, ReOptimizeTNLP": Driver(dll, s.compiled_library, s._warm_opts, True)}
+    walls = {name: [] for name in ways}
+    its, dx = {}, dict.fromkeys(ways, 0.0)
+    for _ in range(args.rounds):
+        for name, driver in ways.items():
+            row = []
+            for v, x0, lam_x, lam_g in steps:
+                p = [v, model.slope]
+                t0 = time.perf_counter()
+                if driver is None:
+                    sol = warm(x0=x0, p=p, lbx=s.lbx, ubx=s.ubx, lbg=s.lbg, ubg=s.ubg,
+                               lam_x0=lam_x, lam_g0=lam_g)
+                    walls[name].append(time.perf_counter() - t0)
+                    st = warm.stats()
+                    it, ok, status = st["iter_count"], st["success"], st["return_status"]
+                    x, f = np.asarray(sol["x"]).ravel(), float(sol["f"])
+                else:
+                    code, it, x, f = driver.solve(p, s.lbx, s.ubx, s.lbg, s.ubg, x0, lam_x, lam_g)
+                    walls[name].append(time.perf_counter() - t0)
+                    ok, status = code == 0, f"ApplicationReturnStatus {code}"
+                row.append(_outcome(it, ok, status, f, gaits[v]))
+                dx[name] = max(dx[name], float(np.abs(x - gaits[v].x).max()))
+            its[name] = row
+    print(f"\nthe sweep's own {len(steps)} warm steps, {args.rounds} rounds interleaved:")
+    width = max(len(n) for n in ways)
+    for name in ways:
+        _report(name, width, its[name], walls[name])
+        print(f"  {'':<{width}}  largest |x - library gait| {dx[name]:.1e}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

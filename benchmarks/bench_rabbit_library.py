@@ -202,9 +202,9 @@ def main() -> None:
                         seed = json.loads(lib.config_json)["library"]["seed_speed_mps"]
                         steps = [g.solve_stats for g in lib.gaits if g.speed_target != seed]
                         # every solve a step took (a failed predicted start, a retry) counts
-                        own_warm = med(st['total_wall_time_s'] for st in steps)
+                        own_warm = med(st["total_wall_time_s"] for st in steps)
                         print(f"  its warm steps as the sweep solves them: median "
-                              f"{med(st['total_wall_time_s'] for st in steps):.3f} s, "
+                              f"{own_warm:.3f} s, "
                               f"{med(st['total_iterations'] for st in steps):.0f} it "
                               f"(iterations {[st['total_iterations'] for st in steps]}, "
                               f"{sum(st['attempts'] for st in steps)} solves)")

@@ -6,7 +6,9 @@ casadi's IPOPT interface starts every solve with ``IpoptApplication::OptimizeTNL
 a new algorithm -- and a new MUMPS instance, whose analysis (ordering and symbolic factorisation,
 ≈ 4 ms of a 6-iteration warm step) is redone. IPOPT's own C++ interface also offers
 ``ReOptimizeTNLP``, which with ``warm_start_same_structure`` keeps the algorithm objects of the
-previous solve; whether that saves the analysis is what this script measures.
+previous solve; whether that saves the analysis is what this script measures, by time and
+iterates (the analysis's own share under ``ReOptimizeTNLP``, from ``perf record``, is in
+docs/performance.md).
 
 It builds the shipped rabbit library in this process (configs/runs/rabbit.yaml, with its compiled
 derivatives), compiles ``benchmarks/reoptimize_driver.cpp`` -- a TNLP on the same compiled

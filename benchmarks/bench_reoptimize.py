@@ -14,14 +14,15 @@ It builds the shipped rabbit library in this process (configs/runs/rabbit.yaml, 
 derivatives), compiles ``benchmarks/reoptimize_driver.cpp`` -- a TNLP on the same compiled
 functions, linked against casadi's bundled IPOPT and its headers -- and re-solves the sweep's nine
 warm steps (each from the start the sweep gives it: the neighbour, then the secant) with the
-run's warm-start options three ways, interleaved for ``--rounds`` rounds:
+run's warm-start options three ways, interleaved step by step (each way first in turn) for
+``--rounds`` rounds:
 
 * casadi's nlpsol (the run's warm instance),
 * the TNLP with ``OptimizeTNLP`` at every solve (what casadi does, without casadi),
 * the TNLP with ``ReOptimizeTNLP`` and ``warm_start_same_structure`` after the first solve.
 
-Printed per way: the iterations of each step, their sum, the median wall time, and the largest
-difference from the library's gaits (the same algorithm on the same functions should give the same
+Printed per way: the iterations of each step, their sum, the median wall time, the median of the
+step-by-step differences from casadi's time, and the largest difference from the library's gaits (the same algorithm on the same functions should give the same
 iterates). Needs g++ and casadi's IPOPT headers (``casadi/include/coin-or``); says so if either
 is missing.
 """
@@ -152,13 +153,15 @@ def main() -> int:
     ways = {"casadi nlpsol": None,
             "TNLP, OptimizeTNLP every solve": Driver(dll, s.compiled_library, s._warm_opts, False),
             "TNLP, ReOptimizeTNLP": Driver(dll, s.compiled_library, s._warm_opts, True)}
-    walls = {name: [] for name in ways}
-    its, dx = {}, dict.fromkeys(ways, 0.0)
+    walls = {name: [] for name in ways}   # per (round, step), in the same order for every way
+    its = {name: [""] * len(steps) for name in ways}
+    dx = dict.fromkeys(ways, 0.0)
+    order = list(ways)
     for _ in range(args.rounds):
-        for name, driver in ways.items():
-            row = []
-            for v, x0, lam_x, lam_g in steps:
-                p = [v, model.slope]
+        for k, (v, x0, lam_x, lam_g) in enumerate(steps):
+            order = order[1:] + order[:1]   # each way first in turn: no way always runs cold
+            for name in order:
+                driver, p = ways[name], [v, model.slope]
                 t0 = time.perf_counter()
                 if driver is None:
                     sol = warm(x0=x0, p=p, lbx=s.lbx, ubx=s.ubx, lbg=s.lbg, ubg=s.ubg,
@@ -171,14 +174,17 @@ def main() -> int:
                     code, it, x, f = driver.solve(p, s.lbx, s.ubx, s.lbg, s.ubg, x0, lam_x, lam_g)
                     walls[name].append(time.perf_counter() - t0)
                     ok, status = code == 0, f"ApplicationReturnStatus {code}"
-                row.append(_outcome(it, ok, status, f, gaits[v]))
+                its[name][k] = _outcome(it, ok, status, f, gaits[v])
                 dx[name] = max(dx[name], float(np.abs(x - gaits[v].x).max()))
-            its[name] = row
-    print(f"\nthe sweep's own {len(steps)} warm steps, {args.rounds} rounds interleaved:")
+    print(f"\nthe sweep's own {len(steps)} warm steps, {args.rounds} rounds, the three ways "
+          "interleaved step by step:")
     width = max(len(n) for n in ways)
+    base = np.array(walls["casadi nlpsol"])
     for name in ways:
         _report(name, width, its[name], walls[name])
-        print(f"  {'':<{width}}  largest |x - library gait| {dx[name]:.1e}")
+        paired = np.array(walls[name]) - base
+        print(f"  {'':<{width}}  largest |x - library gait| {dx[name]:.1e}; against casadi, "
+              f"step by step: median {1e3 * np.median(paired):+.2f} ms")
     return 0
 
 

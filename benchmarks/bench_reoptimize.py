@@ -44,11 +44,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_warm_start import RUN, _outcome, _report, sweep_steps  # noqa: E402
-
-from gaitopt.library.sweep import LibraryBuilder  # noqa: E402
-from gaitopt.model import load_model  # noqa: E402
-from gaitopt.runconfig import load_run_config  # noqa: E402
+from bench_warm_start import _outcome, _report, shipped_library, sweep_steps  # noqa: E402
 
 SOURCE = ROOT / "benchmarks" / "reoptimize_driver.cpp"
 _D = ctypes.POINTER(ctypes.c_double)
@@ -128,23 +124,14 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--rounds", type=int, default=5)
     args = ap.parse_args()
-    cfg = load_run_config(RUN)
-    model = load_model(cfg.model_path(RUN))
-    b = LibraryBuilder(model, cfg)
-    res = b.run()
-    if res.failures:
-        print("the library has failures; nothing to measure", file=sys.stderr)
+    built = shipped_library()
+    if built is None:
         return 1
-    s = b.solver
+    model, s, gaits, up, down = built
     if s.compiled_library is None:
         print("the run's derivatives are not compiled (no C compiler?); the driver needs them",
               file=sys.stderr)
         return 1
-    gaits = {round(g.speed_target, 9): g for g in res.gaits}
-    seed = cfg.library.seed_speed_mps
-    speeds = sorted(gaits)
-    up = [v for v in speeds if v >= seed]
-    down = [v for v in reversed(speeds) if v <= seed]
     steps = sweep_steps(gaits, up, down, s.lbx, s.ubx)
     with tempfile.TemporaryDirectory() as tmp:
         dll = ctypes.CDLL(str(compile_driver(Path(tmp))))

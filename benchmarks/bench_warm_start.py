@@ -169,25 +169,35 @@ def compare_options(s, model, gaits, up, down, options: list[dict], rounds: int)
         _report(name, width, its[name], walls[name])
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--option", action="append", default=[], help="JSON object of nlpsol options")
-    ap.add_argument("--rounds", type=int, default=3)
-    args = ap.parse_args()
-    options = [json.loads(o) for o in args.option]
+def shipped_library():
+    """The shipped rabbit library (configs/runs/rabbit.yaml) built in this process: (model, the
+    run's GaitSolver, the gaits by speed, the chain up and the chain down from the seed, each
+    starting at the seed's speed), or None, after a message, if any gait failed."""
     cfg = load_run_config(RUN)
     model = load_model(cfg.model_path(RUN))
     b = LibraryBuilder(model, cfg)
     res = b.run()
     if res.failures:
         print("the library has failures; nothing to measure", file=sys.stderr)
-        return 1
-    s = b.solver
+        return None
     gaits = {round(g.speed_target, 9): g for g in res.gaits}
     seed = cfg.library.seed_speed_mps
     speeds = sorted(gaits)
     up = [v for v in speeds if v >= seed]
     down = [v for v in reversed(speeds) if v <= seed]
+    return model, b.solver, gaits, up, down
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--option", action="append", default=[], help="JSON object of nlpsol options")
+    ap.add_argument("--rounds", type=int, default=3)
+    args = ap.parse_args()
+    options = [json.loads(o) for o in args.option]
+    built = shipped_library()
+    if built is None:
+        return 1
+    model, s, gaits, up, down = built
     steps = [(chain[k - 2], chain[k - 1], chain[k]) for chain in (up, down)
              for k in range(2, len(chain))]
     lbx, ubx = s.lbx, s.ubx
@@ -239,7 +249,7 @@ def main() -> int:
     for name, start in variants.items():
         its, walls = [], []
         for _, _, v in steps:
-            chain = up if v > seed else down
+            chain = up if v > up[0] else down   # both chains start at the seed
             k = chain.index(v)
             x0, lam_x, lam_g = start([gaits[c] for c in chain[max(k - 3, 0):k]], gaits[v], v)
             t0 = time.perf_counter()

@@ -22,8 +22,8 @@ run's warm-start options three ways, interleaved step by step (each way first in
 * the TNLP with ``ReOptimizeTNLP`` and ``warm_start_same_structure`` after the first solve.
 
 Printed per way: the iterations of each step, their sum, the median wall time, the median of the
-step-by-step differences from casadi's time, and the largest difference from the library's gaits (the same algorithm on the same functions should give the same
-iterates). Needs g++ and casadi's IPOPT headers (``casadi/include/coin-or``); says so if either
+step-by-step differences from casadi's time, and the largest difference from the library's gaits
+(the same algorithm on the same functions should give the same iterates). Needs g++ and casadi's IPOPT headers (``casadi/include/coin-or``); says so if either
 is missing.
 """
 
@@ -61,9 +61,12 @@ def compile_driver(out: Path) -> Path:
         raise SystemExit(f"bench_reoptimize: casadi at {casadi_dir} ships no IPOPT headers "
                          "(include/coin-or/IpTNLP.hpp) or no libipopt.so")
     lib = out / "libreoptimize_driver.so"
-    subprocess.run(["g++", "-O2", "-std=c++17", "-shared", "-fPIC", "-w", f"-I{include}",
-                    str(SOURCE), "-o", str(lib), f"-L{casadi_dir}", f"-l:{ipopt[0].name}",
-                    f"-Wl,-rpath,{casadi_dir}", "-ldl"], check=True)
+    proc = subprocess.run(["g++", "-O2", "-std=c++17", "-shared", "-fPIC", "-w", f"-I{include}",
+                           str(SOURCE), "-o", str(lib), f"-L{casadi_dir}",
+                           f"-l:{ipopt[0].name}",
+                           f"-Wl,-rpath,{casadi_dir}", "-ldl"], capture_output=True, text=True)
+    if proc.returncode:
+        raise SystemExit(f"bench_reoptimize: g++ could not compile {SOURCE}:\n{proc.stderr}")
     return lib
 
 
@@ -91,7 +94,9 @@ class Driver:
                 rc = dll.driver_option_num(self.handle, k, float(value))
             if rc:
                 raise SystemExit(f"bench_reoptimize: IPOPT refused the option {key} = {value!r}")
-        dll.driver_initialize(self.handle)
+        status = dll.driver_initialize(self.handle)
+        if status != 0:   # IPOPT's ApplicationReturnStatus; 0 is Solve_Succeeded
+            raise SystemExit(f"bench_reoptimize: IPOPT's Initialize returned status {status}")
 
     def solve(self, p, lbx, ubx, lbg, ubg, x0, lam_x0, lam_g0):
         """(IPOPT's return status, 0 on success; iterations; x; objective)."""
